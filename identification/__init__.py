@@ -1,0 +1,1 @@
+"""identification: fitting jaxaero models to measured data by gradient descent."""

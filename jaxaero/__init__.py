@@ -1,0 +1,1 @@
+"""jaxaero: differentiable bridge-deck aerodynamics."""

@@ -1,0 +1,1 @@
+"""Aerodynamic data of a deck: static coefficients, flutter derivatives, admittance."""

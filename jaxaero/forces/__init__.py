@@ -1,0 +1,1 @@
+"""Force models (one family per module), all following the AbstractForceModel protocol."""

@@ -1,0 +1,4 @@
+"""Test configuration: the library never flips global JAX config; tests run in float64."""
+import jax
+
+jax.config.update("jax_enable_x64", True)
