@@ -1,0 +1,223 @@
+"""The ``lax.scan`` time-domain driver: coupled aeroelastic runs and forced-motion runs.
+
+Coupled run (structure + force model + wind):
+
+    M η̈ + C η̇ + K η = Σ_n w_n Φ_nᵀ F_n(state, q_n, q̇_n, wind_n(t)),   ṡ = g(state, q, q̇, wind),
+
+integrated with the classical fourth-order Runge–Kutta scheme at a fixed step ``dt`` (all force-model
+evaluations inside the stages, internal aerodynamic states integrated together with the structure), then
+the model's discrete ``update`` (latches) once per step.  Forced-motion run: prescribed q(t) and wind →
+forces, with the internal aerodynamic states integrated the same way.
+
+Divergence (a section displacement beyond ``divergence_limit`` or a non-finite state) is reported as a
+status; the state is frozen at its last valid value, so a diverging sample in a ``vmap`` batch never
+poisons its neighbours with NaN.  Everything is a pure function of its inputs: ``jax.jit``, ``jax.vmap``
+and ``jax.grad`` work through both drivers (tests prove each).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float, Int
+
+from .forces.base import AbstractForceModel, Kinematics
+from .structure import AbstractStructure
+from .wind.deterministic import AbstractWind
+
+#: Status codes of a run.
+SUCCESS = 0
+DIVERGED = 1  # a displacement exceeded the divergence limit
+NONFINITE = 2  # the integrator produced a non-finite state
+STATUS_MESSAGES = {SUCCESS: "success", DIVERGED: "diverged (limit exceeded)", NONFINITE: "non-finite state"}
+
+
+class SimulationResult(eqx.Module):
+    """Saved samples of a coupled run (every ``save_every`` steps, at the start of each saved step).
+
+    Fields: ``t`` (n_save,) s; ``eta``/``eta_dot`` (n_save, n_modes) generalised coordinates and
+    velocities; ``q`` (n_save, n_nodes, 3) section displacements (y, z, θ); ``forces`` (n_save, n_nodes, 3)
+    section forces (D, L, M) per unit length; ``status`` (SUCCESS, DIVERGED or NONFINITE);
+    ``diverged_step`` step index at which the run diverged (−1 if it did not); ``final_eta``,
+    ``final_eta_dot``, ``final_state`` the state after the last step.
+    """
+
+    t: Float[Array, " save"]
+    eta: Float[Array, "save modes"]
+    eta_dot: Float[Array, "save modes"]
+    q: Float[Array, "save nodes 3"]
+    forces: Float[Array, "save nodes 3"]
+    status: Int[Array, ""]
+    diverged_step: Int[Array, ""]
+    final_eta: Float[Array, " modes"]
+    final_eta_dot: Float[Array, " modes"]
+    final_state: object
+
+    @property
+    def ok(self):
+        return self.status == SUCCESS
+
+
+class ForcedMotionResult(eqx.Module):
+    """Saved samples of a forced-motion run: ``t`` (n_save,), ``q``/``qdot`` (n_save, 3) prescribed
+    motion, ``forces`` (n_save, 3) section forces (D, L, M) per unit length, ``final_state``."""
+
+    t: Float[Array, " save"]
+    q: Float[Array, "save 3"]
+    qdot: Float[Array, "save 3"]
+    forces: Float[Array, "save 3"]
+    final_state: object
+
+
+def _tree_axpy(x, a, y):
+    return jax.tree_util.tree_map(lambda xi, yi: xi + a * yi, x, y)
+
+
+def _rk4(f, t, x, dt):
+    """One classical RK4 step of ẋ = f(t, x) for a pytree x; also returns f's auxiliary output at (t, x)."""
+    k1, aux = f(t, x)
+    k2, _ = f(t + dt / 2, _tree_axpy(x, dt / 2, k1))
+    k3, _ = f(t + dt / 2, _tree_axpy(x, dt / 2, k2))
+    k4, _ = f(t + dt, _tree_axpy(x, dt, k3))
+    new = jax.tree_util.tree_map(lambda xi, a, b, c, d: xi + dt / 6 * (a + 2 * b + 2 * c + d), x, k1, k2, k3, k4)
+    return new, aux
+
+
+def _check_run(n_steps, save_every, dt):
+    if not isinstance(n_steps, int) or n_steps < 1:
+        raise ValueError(f"n_steps must be a positive int, got {n_steps!r}")
+    if not isinstance(save_every, int) or save_every < 1 or n_steps % save_every:
+        raise ValueError(f"save_every must be a positive int dividing n_steps={n_steps}, got {save_every!r}")
+    if not (float(dt) > 0):
+        raise ValueError(f"dt must be > 0, got {dt!r}")
+
+
+def _nested_scan(step, carry, n_steps, save_every):
+    """Scan ``step`` n_steps times, saving its output every ``save_every`` steps (memory ∝ n_steps/save_every)."""
+
+    def block(c, _):
+        c, out = step(c, None)
+        if save_every > 1:
+            c, _ = jax.lax.scan(lambda cc, __: (step(cc, None)[0], None), c, None, length=save_every - 1)
+        return c, out
+
+    return jax.lax.scan(block, carry, None, length=n_steps // save_every)
+
+
+@eqx.filter_jit
+def simulate(
+    structure: AbstractStructure,
+    model: AbstractForceModel,
+    wind: AbstractWind,
+    *,
+    dt: float,
+    n_steps: int,
+    eta0=None,
+    eta_dot0=None,
+    save_every: int = 1,
+    divergence_limit: tuple[float, float] = (50.0, 1.0),
+) -> SimulationResult:
+    """Coupled aeroelastic run of ``structure`` under ``model`` forces in ``wind``.
+
+    Args:
+        structure: modal structure (section or span model).
+        model: any force model following the protocol (``jaxaero.forces.base``).
+        wind: wind input; fields of its samples broadcast to the structure's nodes.
+        dt: fixed time step (s).  n_steps: number of steps (static).
+        eta0, eta_dot0: initial generalised displacements/velocities (default zero).
+        save_every: keep every ``save_every``-th sample (static).
+        divergence_limit: (translation [m], rotation [rad]) beyond which a section displacement is
+            declared diverged.
+
+    Returns:
+        :class:`SimulationResult`.  ``jax.vmap`` over any array input (e.g. ``SteadyWind(U)``) works.
+    """
+    _check_run(n_steps, save_every, dt)
+    wind.check_covers(n_steps * dt)
+    n_modes = structure.n_modes
+    n_nodes = structure.n_nodes
+    dtype = structure.mode_shapes.dtype
+    eta0 = jnp.zeros(n_modes, dtype) if eta0 is None else jnp.asarray(eta0, dtype)
+    eta_dot0 = jnp.zeros(n_modes, dtype) if eta_dot0 is None else jnp.asarray(eta_dot0, dtype)
+    M = structure.mass_matrix()
+    C = structure.damping_matrix()
+    K = structure.stiffness_matrix()
+    Minv = jnp.linalg.inv(M)
+    zeros3 = jnp.zeros((n_nodes, 3), dtype)
+    limit = jnp.array([divergence_limit[0], divergence_limit[0], divergence_limit[1]], dtype)
+
+    def kinematics(eta, eta_dot):
+        return Kinematics(structure.node_displacements(eta), structure.node_displacements(eta_dot), zeros3)
+
+    def sample(t):
+        return wind.evaluate(t).broadcast((n_nodes,))
+
+    def rhs(t, x):
+        eta, eta_dot, s = x
+        kin = kinematics(eta, eta_dot)
+        w = sample(t)
+        F = model.forces(s, kin, w)
+        f = structure.generalised_force(F)
+        eta_ddot = Minv @ (f - C @ eta_dot - K @ eta)
+        return (eta_dot, eta_ddot, model.state_derivative(s, kin, w)), (F, kin.q)
+
+    s0 = model.init(kinematics(eta0, eta_dot0), sample(jnp.asarray(0.0, dtype)))
+
+    def step(carry, _):
+        x, status, div_step, k = carry
+        t = (k * dt).astype(dtype)
+        new, (F, q) = _rk4(rhs, t, x, dt)
+        eta_n, eta_dot_n, s_n = new
+        s_n = model.update(s_n, kinematics(eta_n, eta_dot_n), sample(t + dt), dt)
+        new = (eta_n, eta_dot_n, s_n)
+        finite = jnp.all(
+            jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(new)])
+        )
+        q_new = structure.node_displacements(jnp.where(finite, eta_n, 0.0))
+        within = jnp.all(jnp.abs(q_new) <= limit)
+        fresh = status == SUCCESS
+        new_status = jnp.where(fresh & ~finite, NONFINITE, jnp.where(fresh & ~within, DIVERGED, status))
+        bad = new_status != SUCCESS
+        x_next = jax.tree_util.tree_map(lambda a, b: jnp.where(bad, a, b), x, new)
+        div_step = jnp.where(fresh & bad, k, div_step)
+        out = (t, x[0], x[1], q, F)
+        return (x_next, new_status, div_step, k + 1), out
+
+    carry0 = ((eta0, eta_dot0, s0), jnp.asarray(SUCCESS), jnp.asarray(-1), jnp.asarray(0))
+    (xf, status, div_step, _), (t, eta, eta_dot, q, F) = _nested_scan(step, carry0, n_steps, save_every)
+    return SimulationResult(t, eta, eta_dot, q, F, status, div_step, xf[0], xf[1], xf[2])
+
+
+@eqx.filter_jit
+def simulate_forced(
+    model: AbstractForceModel,
+    motion,
+    wind: AbstractWind,
+    *,
+    dt: float,
+    n_steps: int,
+    save_every: int = 1,
+) -> ForcedMotionResult:
+    """Forced-motion run: prescribed section motion ``motion.evaluate(t) -> Kinematics`` (3,) and
+    ``wind`` → forces (D, L, M) per unit length, internal aerodynamic states integrated by RK4."""
+    _check_run(n_steps, save_every, dt)
+    wind.check_covers(n_steps * dt)
+    t0 = jnp.asarray(0.0)
+
+    def rhs(t, s):
+        kin = motion.evaluate(t)
+        w = wind.evaluate(t)
+        return model.state_derivative(s, kin, w), (kin, model.forces(s, kin, w))
+
+    s0 = model.init(motion.evaluate(t0), wind.evaluate(t0))
+
+    def step(carry, _):
+        s, k = carry
+        t = k * dt
+        s_n, (kin, F) = _rk4(rhs, t, s, dt)
+        s_n = model.update(s_n, motion.evaluate(t + dt), wind.evaluate(t + dt), dt)
+        return (s_n, k + 1), (t, kin.q, kin.qdot, F)
+
+    (sf, _), (t, q, qd, F) = _nested_scan(step, (s0, jnp.asarray(0)), n_steps, save_every)
+    return ForcedMotionResult(t, q, qd, F, sf)

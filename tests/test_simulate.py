@@ -1,0 +1,159 @@
+"""The scan simulator: free decay, growth rates vs eigenvalues, divergence status, jit/vmap/grad, float32."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxaero.aero.static import PolynomialStaticCoefficients
+from jaxaero.forces.base import NoAerodynamicForces, linearise
+from jaxaero.forces.quasi_steady import LinearQuasiSteady, QuasiSteady
+from jaxaero.motion import HarmonicMotion
+from jaxaero.simulate import DIVERGED, SUCCESS, simulate, simulate_forced
+from jaxaero.structure import section_model
+from jaxaero.wind import HarmonicWind, SteadyWind, TimeSeriesWind
+
+RHO, B = 1.22, 1.0
+STRUCT = section_model(mass=[68.0, 68.0], inertia=8.3, frequency_hz=[0.74, 1.09, 0.99],
+                       damping_ratio=[0.0023, 0.0094, 0.0030], dofs="yzt", span=1.0)
+COEFFS = PolynomialStaticCoefficients(
+    jnp.array([[0.9, 0.0, 2.0], [0.1, 4.0, -20.0], [0.03, 1.0, -5.0]])
+)
+
+
+def identified_eigenvalues(res, dt):
+    """Continuous-time eigenvalues of the affine discrete map x_{k+1} = Φ x_k + c fitted by least squares
+    to the saved states (exact for a linear system sampled without noise)."""
+    X = np.concatenate([np.asarray(res.eta), np.asarray(res.eta_dot)], axis=1)
+    X0 = np.concatenate([X[:-1], np.ones((len(X) - 1, 1))], axis=1)
+    sol, *_ = np.linalg.lstsq(X0, X[1:], rcond=None)
+    Phi = sol[:-1].T
+    return np.log(np.linalg.eigvals(Phi).astype(complex)) / dt
+
+
+def test_free_decay_recovers_structural_frequencies_and_damping():
+    # In vacuo the identified poles must be s = −ζω ± iω√(1−ζ²) of each mode (to 1e-4 relative).
+    dt = 0.005
+    res = simulate(STRUCT, NoAerodynamicForces(), SteadyWind(0.0), dt=dt, n_steps=2000,
+                   eta0=jnp.array([0.01, 0.02, 0.01]), eta_dot0=jnp.array([0.0, 0.05, 0.02]))
+    s = identified_eigenvalues(res, dt)
+    s = s[np.imag(s) > 0]
+    order = np.argsort(np.abs(s))
+    f = np.abs(s[order]) / (2 * np.pi)
+    zeta = -np.real(s[order]) / np.abs(s[order])
+    np.testing.assert_allclose(f, [0.74, 0.99, 1.09], rtol=1e-4)
+    np.testing.assert_allclose(zeta, [0.0023, 0.0030, 0.0094], rtol=1e-4)
+    assert int(res.status) == SUCCESS
+
+
+def test_lqs_growth_rate_equals_state_matrix_eigenvalues():
+    # A coupled LQS run is a linear ODE: its identified poles must equal eig(A(U)) of the linearised system.
+    dt, U = 0.005, 6.0
+    model = LinearQuasiSteady(COEFFS, B, RHO, alpha0=0.02, aero_centre=(0.0, 0.25, 0.5))
+    lin = linearise(model, U)
+    Phi = STRUCT.mode_shapes[0]
+    A = STRUCT.state_matrix(Phi.T @ lin.stiffness @ Phi, Phi.T @ lin.damping @ Phi)
+    lam = np.linalg.eigvals(np.asarray(A))
+    res = simulate(STRUCT, model, SteadyWind(U), dt=dt, n_steps=3000,
+                   eta0=jnp.array([0.01, 0.01, 0.01]), eta_dot0=jnp.array([0.01, 0.02, 0.03]))
+    s = identified_eigenvalues(res, dt)
+    for lam_i in lam:
+        j = np.argmin(np.abs(s - lam_i))
+        assert abs(s[j] - lam_i) < 1e-4 * abs(lam_i), (s[j], lam_i)
+    # the torsional mode is unstable here (C_M' m_M > 0 gives negative aerodynamic damping)
+    assert np.max(np.real(lam)) > 0
+
+
+def test_divergence_reported_as_status_without_nan():
+    model = LinearQuasiSteady(COEFFS, B, RHO, alpha0=0.0, aero_centre=(0.0, 0.25, 2.0))
+    res = simulate(STRUCT, model, SteadyWind(15.0), dt=0.01, n_steps=4000, eta0=jnp.array([0.0, 0.0, 0.01]))
+    assert int(res.status) == DIVERGED
+    assert int(res.diverged_step) > 0
+    assert np.all(np.isfinite(np.asarray(res.q)))
+    assert np.max(np.abs(np.asarray(res.q[:, 0, 2]))) <= 1.0
+
+
+def test_vmap_over_wind_speeds_equals_loop():
+    model = QuasiSteady(COEFFS, B, RHO, alpha0=0.02, aero_centre=(0.0, 0.25, 0.1))
+    speeds = jnp.array([2.0, 4.0, 6.0])
+
+    def run(U):
+        return simulate(STRUCT, model, HarmonicWind.vertical_gust(U, 1.0, 0.9), dt=0.01, n_steps=300).q
+
+    batched = jax.vmap(run)(speeds)
+    for i, U in enumerate(speeds):
+        np.testing.assert_allclose(batched[i], run(U), rtol=1e-12, atol=1e-15)
+
+
+def _rms_theta(freq_theta, cl_slope):
+    structure = section_model(mass=[68.0, 68.0], inertia=8.3, frequency_hz=jnp.stack([0.74, 1.09, freq_theta]),
+                              damping_ratio=[0.0023, 0.0094, 0.0030], dofs="yzt")
+    coeffs = PolynomialStaticCoefficients(COEFFS.coefficients.at[1, 1].set(cl_slope))
+    model = QuasiSteady(coeffs, B, RHO, alpha0=0.02, aero_centre=(0.0, 0.25, 0.1))
+    res = simulate(structure, model, HarmonicWind.vertical_gust(5.0, 1.0, 0.9), dt=0.01, n_steps=600)
+    return jnp.sqrt(jnp.mean(res.q[:, 0, 1] ** 2 + res.q[:, 0, 2] ** 2))
+
+
+def test_grad_of_response_statistic_matches_central_differences():
+    # d RMS / d(f_θ) and d RMS / d(C_L′) through the whole scan vs central finite differences.
+    g = jax.grad(_rms_theta, argnums=(0, 1))(0.99, 4.0)
+    h = 1e-5
+    fd0 = (_rms_theta(0.99 + h, 4.0) - _rms_theta(0.99 - h, 4.0)) / (2 * h)
+    fd1 = (_rms_theta(0.99, 4.0 + h) - _rms_theta(0.99, 4.0 - h)) / (2 * h)
+    np.testing.assert_allclose(g[0], fd0, rtol=1e-6)
+    np.testing.assert_allclose(g[1], fd1, rtol=1e-6)
+
+
+def test_jit_is_cached_and_consistent():
+    model = QuasiSteady(COEFFS, B, RHO, alpha0=0.02)
+    f = jax.jit(lambda U: simulate(STRUCT, model, SteadyWind(U), dt=0.01, n_steps=200).eta)
+    np.testing.assert_allclose(f(3.0), simulate(STRUCT, model, SteadyWind(3.0), dt=0.01, n_steps=200).eta,
+                               rtol=1e-13)
+
+
+def test_float32_run_stays_within_tolerance():
+    # Float32 is allowed for ensembles: a 10 s buffeting run must agree with float64 to 1e-4 of its peak.
+    model = QuasiSteady(COEFFS, B, RHO, alpha0=0.02, aero_centre=(0.0, 0.25, 0.1))
+    wind = HarmonicWind.vertical_gust(5.0, 1.0, 0.9)
+    to32 = lambda tree: jax.tree_util.tree_map(  # noqa: E731
+        lambda a: a.astype(jnp.float32) if jnp.issubdtype(a.dtype, jnp.floating) else a, tree)
+    r64 = simulate(STRUCT, model, wind, dt=0.01, n_steps=1000)
+    r32 = simulate(to32(STRUCT), to32(model), to32(wind), dt=0.01, n_steps=1000)
+    assert r32.q.dtype == jnp.float32
+    peak = float(jnp.max(jnp.abs(r64.q)))
+    assert float(jnp.max(jnp.abs(r32.q - r64.q))) < 1e-4 * peak
+
+
+def test_save_every_decimates():
+    model = QuasiSteady(COEFFS, B, RHO, alpha0=0.02)
+    full = simulate(STRUCT, model, SteadyWind(3.0), dt=0.01, n_steps=100)
+    dec = simulate(STRUCT, model, SteadyWind(3.0), dt=0.01, n_steps=100, save_every=10)
+    np.testing.assert_allclose(dec.eta, full.eta[::10], rtol=1e-13)
+    np.testing.assert_allclose(dec.final_eta, full.final_eta, rtol=1e-13)
+    with pytest.raises(ValueError, match="save_every"):
+        simulate(STRUCT, model, SteadyWind(3.0), dt=0.01, n_steps=100, save_every=7)
+
+
+def test_time_series_wind_equals_harmonic_and_coverage_checked():
+    # A sampled harmonic gust, linearly interpolated, reproduces the analytic gust run closely.
+    dt = 0.005
+    t = np.arange(0, 2001) * dt
+    harm = HarmonicWind.vertical_gust(5.0, 1.0, 0.9)
+    w = np.asarray(jax.vmap(lambda tt: harm.evaluate(tt).w)(t))
+    ts = TimeSeriesWind(5.0, dt, w=w)
+    model = QuasiSteady(COEFFS, B, RHO, alpha0=0.02)
+    r1 = simulate(STRUCT, model, harm, dt=dt, n_steps=1000)
+    r2 = simulate(STRUCT, model, ts, dt=dt, n_steps=1000)
+    assert float(jnp.max(jnp.abs(r1.q - r2.q))) < 1e-3 * float(jnp.max(jnp.abs(r1.q)))
+    with pytest.raises(ValueError, match="record covers"):
+        simulate(STRUCT, model, ts, dt=dt, n_steps=5000)
+
+
+def test_forced_motion_quasi_steady_moment_follows_theta():
+    # Forced torsion in QS without aerodynamic-centre term: M(t) = ½ρU²B² C_M(α0 + θ(t)) exactly.
+    U = 5.0
+    model = QuasiSteady(COEFFS, B, RHO, alpha0=0.0)
+    motion = HarmonicMotion.torsional(0.5, np.deg2rad(2.0))
+    res = simulate_forced(model, motion, SteadyWind(U), dt=0.01, n_steps=400)
+    expected = 0.5 * RHO * U**2 * B**2 * COEFFS(res.q[:, 2])[:, 2]
+    np.testing.assert_allclose(res.forces[:, 2], expected, rtol=1e-12)
