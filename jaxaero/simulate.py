@@ -84,6 +84,14 @@ def _rk4(f, t, x, dt):
     return new, aux
 
 
+def _matvec(a, x):
+    """a @ x; for tiny matrices a fused broadcast-multiply-sum, which XLA on CPU runs far faster than a
+    dot call inside a scan step."""
+    if a.size <= 1024:
+        return jnp.sum(a * x, axis=-1)
+    return a @ x
+
+
 def _check_run(n_steps, save_every, dt):
     if not isinstance(n_steps, int) or n_steps < 1:
         raise ValueError(f"n_steps must be a positive int, got {n_steps!r}")
@@ -140,15 +148,19 @@ def simulate(
     dtype = structure.mode_shapes.dtype
     eta0 = jnp.zeros(n_modes, dtype) if eta0 is None else jnp.asarray(eta0, dtype)
     eta_dot0 = jnp.zeros(n_modes, dtype) if eta_dot0 is None else jnp.asarray(eta_dot0, dtype)
-    M = structure.mass_matrix()
-    C = structure.damping_matrix()
-    K = structure.stiffness_matrix()
-    Minv = jnp.linalg.inv(M)
+    # Precomputed first-order form: ẋ = A x + G F with x = (η, η̇), F the stacked section forces, and
+    # section kinematics (q, q̇) = P x.  Tiny matrices use fused multiply–sum instead of dot calls.
+    A = structure.state_matrix()
+    Minv = jnp.linalg.inv(structure.mass_matrix())
+    phi = structure.mode_shapes.reshape(n_nodes * 3, n_modes)
+    G = Minv @ (phi * jnp.repeat(structure.weights, 3)[:, None]).T  # (modes, 3·nodes)
     zeros3 = jnp.zeros((n_nodes, 3), dtype)
     limit = jnp.array([divergence_limit[0], divergence_limit[0], divergence_limit[1]], dtype)
 
     def kinematics(eta, eta_dot):
-        return Kinematics(structure.node_displacements(eta), structure.node_displacements(eta_dot), zeros3)
+        q = _matvec(phi, eta).reshape(n_nodes, 3)
+        qd = _matvec(phi, eta_dot).reshape(n_nodes, 3)
+        return Kinematics(q, qd, zeros3)
 
     def sample(t):
         return wind.evaluate(t).broadcast((n_nodes,))
@@ -158,34 +170,35 @@ def simulate(
         kin = kinematics(eta, eta_dot)
         w = sample(t)
         F = model.forces(s, kin, w)
-        f = structure.generalised_force(F)
-        eta_ddot = Minv @ (f - C @ eta_dot - K @ eta)
-        return (eta_dot, eta_ddot, model.state_derivative(s, kin, w)), (F, kin.q)
+        xdot = _matvec(A, jnp.concatenate([eta, eta_dot]))
+        eta_ddot = xdot[n_modes:] + _matvec(G, F.reshape(-1))
+        return (eta_dot, eta_ddot, model.state_derivative(s, kin, w)), F
 
     s0 = model.init(kinematics(eta0, eta_dot0), sample(jnp.asarray(0.0, dtype)))
 
     def step(carry, _):
         x, status, div_step, k = carry
         t = (k * dt).astype(dtype)
-        new, (F, q) = _rk4(rhs, t, x, dt)
+        new, F = _rk4(rhs, t, x, dt)
         eta_n, eta_dot_n, s_n = new
         s_n = model.update(s_n, kinematics(eta_n, eta_dot_n), sample(t + dt), dt)
         new = (eta_n, eta_dot_n, s_n)
         finite = jnp.all(
             jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(new)])
         )
-        q_new = structure.node_displacements(jnp.where(finite, eta_n, 0.0))
-        within = jnp.all(jnp.abs(q_new) <= limit)
+        q_new = _matvec(phi, jnp.where(finite, eta_n, 0.0))
+        within = jnp.all(jnp.abs(q_new.reshape(n_nodes, 3)) <= limit)
         fresh = status == SUCCESS
         new_status = jnp.where(fresh & ~finite, NONFINITE, jnp.where(fresh & ~within, DIVERGED, status))
         bad = new_status != SUCCESS
         x_next = jax.tree_util.tree_map(lambda a, b: jnp.where(bad, a, b), x, new)
         div_step = jnp.where(fresh & bad, k, div_step)
-        out = (t, x[0], x[1], q, F)
-        return (x_next, new_status, div_step, k + 1), out
+        return (x_next, new_status, div_step, k + 1), (x[0], x[1], F)
 
     carry0 = ((eta0, eta_dot0, s0), jnp.asarray(SUCCESS), jnp.asarray(-1), jnp.asarray(0))
-    (xf, status, div_step, _), (t, eta, eta_dot, q, F) = _nested_scan(step, carry0, n_steps, save_every)
+    (xf, status, div_step, _), (eta, eta_dot, F) = _nested_scan(step, carry0, n_steps, save_every)
+    t = (jnp.arange(n_steps // save_every) * (save_every * dt)).astype(dtype)
+    q = jnp.einsum("nkm,sm->snk", structure.mode_shapes, eta)
     return SimulationResult(t, eta, eta_dot, q, F, status, div_step, xf[0], xf[1], xf[2])
 
 

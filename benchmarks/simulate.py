@@ -1,0 +1,186 @@
+"""Benchmark: coupled 3-DOF quasi-steady (QS) buffeting run, jaxaero's lax.scan vs step loops.
+
+The same model (K17 cantilever-like section, cubic static coefficients, QS forces of K17 eqs. 2–5 with
+aerodynamic centres, harmonic vertical gust, classical RK4 at Δt = 0.01 s) is run by
+
+* ``jaxaero.simulate.simulate`` (jit-compiled scan; compile time reported separately),
+* a plain NumPy step loop (the MATLAB/NumPy practice of the field: vectorised over the force
+  components, matrix algebra for the structure), timed on a shorter record and reported as steps/s,
+* a scalar Python loop (math module, explicit loops), and the same scalar loop compiled with numba,
+  when numba is installed.
+
+The loops are checked against jaxaero (same trajectory to 1e-8 relative) before timing counts.
+Last line: ``RESULT simulate speedup_vs_numpy=… ratio_vs_numba=… jax_steps_per_s=… …``.
+
+Run:  python benchmarks/simulate.py [--duration 600]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxaero.aero.static import PolynomialStaticCoefficients  # noqa: E402
+from jaxaero.forces.quasi_steady import QuasiSteady  # noqa: E402
+from jaxaero.simulate import simulate  # noqa: E402
+from jaxaero.structure import section_model  # noqa: E402
+from jaxaero.wind import HarmonicWind  # noqa: E402
+
+B, RHO, U = 33.15, 1.25, 40.0
+MASS, INERTIA = 28710.0, 2.992e6
+FREQ = np.array([0.401, 0.444, 0.913])
+ZETA = 0.01
+ALPHA0 = 0.0
+M_J = np.array([0.0, 0.25, 0.25])
+COEF = np.array([[0.7, 0.2, 3.0, 0.0], [-0.2, 4.5, -5.0, -60.0], [0.05, 1.1, -2.0, -20.0]])
+GUST_F, GUST_DEG = 0.3, 2.0
+DT = 0.01
+
+
+def qs_rhs(t, x, coef, m_j, mass, omega, zeta, w_amp, gust_w):
+    """Right-hand side of the 3-DOF QS section: x = (y, z, θ, ẏ, ż, θ̇).  Plain NumPy / numba code."""
+    ydot, zdot, thdot = x[3], x[4], x[5]
+    w = w_amp * math.cos(gust_w * t)
+    ur = U - ydot
+    f = np.zeros(3)
+    c = np.zeros((3, 3))  # c[j, k]: coefficient k at the angle of force j
+    ut2 = np.zeros(3)
+    beta = np.zeros(3)
+    for j in range(3):
+        wr = w - zdot + m_j[j] * B * thdot
+        beta[j] = math.atan2(wr, ur)
+        ae = ALPHA0 + x[2] + beta[j]
+        ut2[j] = ur * ur + wr * wr
+        for k in range(3):
+            c[j, k] = coef[k, 0] + ae * (coef[k, 1] + ae * (coef[k, 2] + ae * coef[k, 3]))
+    q = 0.5 * RHO * B
+    f[0] = q * ut2[0] * (c[0, 0] * math.cos(beta[0]) - c[0, 1] * math.sin(beta[0]))
+    f[1] = q * ut2[1] * (c[1, 0] * math.sin(beta[1]) + c[1, 1] * math.cos(beta[1]))
+    f[2] = q * B * ut2[2] * c[2, 2]
+    dx = np.empty(6)
+    for i in range(3):
+        dx[i] = x[3 + i]
+        dx[3 + i] = f[i] / mass[i] - 2 * zeta * omega[i] * x[3 + i] - omega[i] ** 2 * x[i]
+    return dx
+
+
+def qs_rhs_numpy(t, x, coef, m_j, mass, omega, zeta, w_amp, gust_w):
+    """The same right-hand side written the way NumPy users write it: vectorised over the three force
+    components, matrices for the structure (M⁻¹(f − C q̇ − K q))."""
+    q, qd = x[:3], x[3:]
+    w = w_amp * np.cos(gust_w * t)
+    ur = U - qd[0]
+    wr = w - qd[1] + m_j * B * qd[2]
+    beta = np.arctan2(wr, ur)
+    ae = ALPHA0 + q[2] + beta
+    ut2 = ur**2 + wr**2
+    c = np.polynomial.polynomial.polyval(ae, coef.T).T  # c[j, k] = C_k(α_ej)
+    qd_ = 0.5 * RHO * B * ut2
+    f = np.array([
+        qd_[0] * (c[0, 0] * np.cos(beta[0]) - c[0, 1] * np.sin(beta[0])),
+        qd_[1] * (c[1, 0] * np.sin(beta[1]) + c[1, 1] * np.cos(beta[1])),
+        qd_[2] * B * c[2, 2],
+    ])
+    M = np.diag(mass)
+    C = np.diag(2 * zeta * mass * omega)
+    K = np.diag(mass * omega**2)
+    qdd = np.linalg.solve(M, f - C @ qd - K @ q)
+    return np.concatenate([qd, qdd])
+
+
+def loop(n_steps, coef, m_j, mass, omega, zeta, w_amp, gust_w, rhs):
+    x = np.zeros(6)
+    out = np.empty((n_steps, 3))
+    for k in range(n_steps):
+        t = k * DT
+        out[k] = x[:3]
+        k1 = rhs(t, x, coef, m_j, mass, omega, zeta, w_amp, gust_w)
+        k2 = rhs(t + DT / 2, x + DT / 2 * k1, coef, m_j, mass, omega, zeta, w_amp, gust_w)
+        k3 = rhs(t + DT / 2, x + DT / 2 * k2, coef, m_j, mass, omega, zeta, w_amp, gust_w)
+        k4 = rhs(t + DT, x + DT * k3, coef, m_j, mass, omega, zeta, w_amp, gust_w)
+        x = x + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--duration", type=float, default=600.0, help="jaxaero record length (s)")
+    ap.add_argument("--numpy-duration", type=float, default=30.0, help="NumPy loop record length (s)")
+    args = ap.parse_args()
+    n = int(round(args.duration / DT))
+    n_np = int(round(args.numpy_duration / DT))
+
+    structure = section_model([MASS, MASS], INERTIA, FREQ, ZETA, dofs="yzt")
+    model = QuasiSteady(PolynomialStaticCoefficients(jnp.asarray(COEF)), B, RHO, ALPHA0, M_J)
+    wind = HarmonicWind.vertical_gust(U, GUST_DEG, GUST_F)
+    w_amp = float(wind.w_amplitude[0])
+    gust_w = 2 * math.pi * GUST_F
+    mass = np.array([MASS, MASS, INERTIA])
+    omega = 2 * np.pi * FREQ
+    params = (COEF, M_J, mass, omega, ZETA, w_amp, gust_w)
+
+    t0 = time.perf_counter()
+    res = simulate(structure, model, wind, dt=DT, n_steps=n)
+    res.q.block_until_ready()
+    t_compile = time.perf_counter() - t0
+    reps = 3
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        res = simulate(structure, model, wind, dt=DT, n_steps=n)
+        res.q.block_until_ready()
+    t_jax = (time.perf_counter() - t0) / reps
+    jax_sps = n / t_jax
+    q_jax = np.asarray(res.q[:, 0, :])
+
+    def timed_loop(rhs):
+        t0 = time.perf_counter()
+        q = loop(n_np, *params, rhs)
+        sps = n_np / (time.perf_counter() - t0)
+        err = np.max(np.abs(q - q_jax[:n_np])) / np.max(np.abs(q_jax[:n_np]))
+        assert err < 1e-8, f"loop {rhs.__name__} disagrees with jaxaero: {err}"
+        return sps, err
+
+    np_sps, err = timed_loop(qs_rhs_numpy)
+    py_sps, _ = timed_loop(qs_rhs)
+
+    print(f"coupled 3-DOF QS, dt={DT} s: jaxaero {n} steps in {t_jax:.3f} s ({jax_sps:,.0f} steps/s; "
+          f"compile {t_compile:.2f} s)")
+    print(f"NumPy step loop (vectorised per step): {np_sps:,.0f} steps/s; max rel. diff {err:.1e}")
+    print(f"Python scalar step loop (math module, the numba source): {py_sps:,.0f} steps/s")
+    speedup = jax_sps / np_sps
+    result = (
+        f"RESULT simulate speedup_vs_numpy={speedup:.1f} speedup_vs_python_scalar={jax_sps / py_sps:.1f} "
+        f"jax_steps_per_s={jax_sps:.0f} numpy_steps_per_s={np_sps:.0f} jax_seconds={t_jax:.4f} "
+        f"compile_seconds={t_compile:.2f}"
+    )
+    try:
+        import numba
+    except ImportError:
+        print("numba not installed: numba comparison skipped (pip install '.[bench]')")
+    else:
+        rhs_nb = numba.njit(cache=False)(qs_rhs)
+        loop_nb = numba.njit(cache=False)(loop)
+        loop_nb(10, *params, rhs_nb)  # compile
+        t0 = time.perf_counter()
+        q_nb = loop_nb(n, *params, rhs_nb)
+        t_nb = time.perf_counter() - t0
+        nb_sps = n / t_nb
+        err_nb = np.max(np.abs(q_nb - q_jax)) / np.max(np.abs(q_jax))
+        assert err_nb < 1e-8, f"numba loop disagrees with jaxaero: {err_nb}"
+        ratio = t_jax / t_nb
+        print(f"numba loop: {n} steps in {t_nb:.3f} s ({nb_sps:,.0f} steps/s); jaxaero time / numba time = {ratio:.2f}")
+        result += f" ratio_vs_numba={ratio:.2f} numba_steps_per_s={nb_sps:.0f}"
+    print(f"speed-up of jaxaero over the NumPy loop: {speedup:.0f}x")
+    print(result)
+
+
+if __name__ == "__main__":
+    main()
