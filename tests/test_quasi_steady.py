@@ -144,3 +144,10 @@ def test_make_model_and_validation():
         QuasiSteady(COEFFS, 1.0, rho=0.0)
     with pytest.raises(ValueError, match="coefficients must be"):
         QuasiSteady("flat-plate", 1.0)
+
+
+def test_qs_still_air_still_deck_is_finite_and_zero():
+    # U = 0 and no motion: no relative wind, so no force (and no NaN from the 0/0 direction).
+    m = QuasiSteady(COEFFS, B, RHO, ALPHA0, M_J)
+    F = m.forces(None, _kin(np.zeros(3), np.zeros(3)), _wind(U=0.0))
+    np.testing.assert_array_equal(F, np.zeros(3))

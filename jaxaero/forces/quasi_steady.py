@@ -104,9 +104,14 @@ class _QuasiSteadyFamily(AbstractForceModel):
         # D uses β_D, L uses β_L (K17 eq. 2); F_L at α_eL is needed in D and F_D at α_eD in L.
         FL_at_D = q * UT2[..., 0] * C[..., 0, 1]
         FD_at_L = q * UT2[..., 1] * C[..., 1, 0]
-        bD, bL = beta[..., 0], beta[..., 1]
-        D = FD * jnp.cos(bD) - FL_at_D * jnp.sin(bD)
-        L = FD_at_L * jnp.sin(bL) + FL * jnp.cos(bL)
+        # cos β_j = U_r/U_Tj, sin β_j = W_rj/U_Tj (exact; avoids trigonometric calls in the hot loop)
+        # (still air, U_T = 0: β = 0 by convention, guarded so that gradients stay finite)
+        moving_air = UT2[..., :2] > 0
+        inv_UT = 1 / jnp.sqrt(jnp.where(moving_air, UT2[..., :2], 1.0))
+        cb = jnp.where(moving_air, U_r3 * inv_UT, 1.0)
+        sb = jnp.where(moving_air, W[..., :2] * inv_UT, 0.0)
+        D = FD * cb[..., 0] - FL_at_D * sb[..., 0]
+        L = FD_at_L * sb[..., 1] + FL * cb[..., 1]
         return jnp.stack([D, L, FM], axis=-1)
 
     def _linear(self, kin: Kinematics, wind: WindSample, moving: bool):
