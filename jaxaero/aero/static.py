@@ -1,0 +1,249 @@
+"""Static aerodynamic coefficients ``(C_D, C_L, C_M)(alpha)`` of a deck section.
+
+Convention (jaxaero, see ``jaxaero.conventions``): ``alpha`` is the angle of attack in **radians**,
+nose-up positive; the mean forces per unit length are
+
+    D = 1/2 rho U^2 B C_D(alpha),  L = 1/2 rho U^2 B C_L(alpha),  M = 1/2 rho U^2 B^2 C_M(alpha),
+
+drag along wind, lift **upward**, moment nose-up (D10 Fig. 5, K17 eqs. 2-6 use the same forms).
+``derivative(alpha)`` returns ``dC/dalpha`` per radian.  Every model is an ``eqx.Module`` whose
+parameters are array fields (a differentiable pytree) and whose methods are pure ``jnp``, so
+``jax.grad``/``jvp``/``vmap``/``jit`` apply.  Output shape is ``alpha.shape + (3,)`` with the last
+axis ordered ``(C_D, C_L, C_M)`` (``FORCE_D, FORCE_L, FORCE_M``).
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from jaxaero.aero.special import (
+    as_float_array,
+    check_bc_type,
+    check_grid,
+    check_policy,
+    check_same_length,
+    check_table_values,
+    concrete_or_none,
+    cubic_spline_eval,
+    fmt_value,
+)
+
+__all__ = [
+    "AbstractStaticCoefficients",
+    "TabulatedStaticCoefficients",
+    "PolynomialStaticCoefficients",
+    "LinearStaticCoefficients",
+    "COEFFICIENT_NAMES",
+]
+
+COEFFICIENT_NAMES = ("C_D", "C_L", "C_M")
+
+
+class AbstractStaticCoefficients(eqx.Module):
+    """Static coefficients ``(C_D, C_L, C_M)`` as functions of the angle of attack (rad)."""
+
+    @abc.abstractmethod
+    def __call__(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
+        """``(C_D, C_L, C_M)(alpha)``, alpha in rad (any shape); returns ``alpha.shape + (3,)``."""
+
+    @abc.abstractmethod
+    def derivative(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
+        """``d(C_D, C_L, C_M)/dalpha`` per radian; returns ``alpha.shape + (3,)``."""
+
+
+class TabulatedStaticCoefficients(AbstractStaticCoefficients):
+    """Measured static coefficients interpolated by a C^2 cubic spline in ``alpha`` (rad).
+
+    Fields:
+        alpha: (n,) strictly increasing angles of attack [rad], n >= 2.
+        values: (n, 3) tabulated ``(C_D, C_L, C_M)``.
+        extrapolation: out-of-range policy, one of ``"error"`` (default; ``ValueError`` for
+            concrete alpha outside ``[alpha[0], alpha[-1]]``, ``eqx.error_if`` when traced),
+            ``"clamp"`` (hold the end values, zero slope) or ``"linear"`` (continue with the end
+            slope).
+        bc_type: spline end condition, ``"not-a-knot"`` (default; reproduces cubics exactly, as
+            ``scipy.interpolate.CubicSpline``) or ``"natural"``.
+
+    The spline slopes are solved (tridiagonal, O(n)) at each call from ``alpha`` and ``values``, so
+    the result is differentiable with respect to the query angle *and* the table (fitting).
+    """
+
+    alpha: Float[Array, " n"]
+    values: Float[Array, "n 3"]
+    extrapolation: str = eqx.field(static=True, default="error")
+    bc_type: str = eqx.field(static=True, default="not-a-knot")
+
+    def __init__(
+        self,
+        alpha: ArrayLike,
+        values: ArrayLike,
+        extrapolation: str = "error",
+        bc_type: str = "not-a-knot",
+    ):
+        self.alpha = as_float_array(alpha)
+        self.values = as_float_array(values)
+        self.extrapolation = extrapolation
+        self.bc_type = bc_type
+
+    def __check_init__(self):
+        check_policy(self.extrapolation)
+        check_bc_type(self.bc_type)
+        check_grid(self.alpha, "alpha")
+        check_table_values(
+            self.values,
+            "values",
+            (3,),
+            lambda idx: f"{COEFFICIENT_NAMES[idx[1]]} at alpha index {idx[0]}",
+        )
+        check_same_length(self.alpha, self.values, "alpha", "values")
+
+    @classmethod
+    def from_degrees(
+        cls,
+        alpha_deg: ArrayLike,
+        cd: ArrayLike,
+        cl: ArrayLike,
+        cm: ArrayLike,
+        extrapolation: str = "error",
+        bc_type: str = "not-a-knot",
+    ) -> "TabulatedStaticCoefficients":
+        """Build from a table in degrees: ``alpha_deg`` (n,), ``cd``, ``cl``, ``cm`` (n,) each.
+
+        Only the abscissa is converted (``alpha = alpha_deg * pi/180``); the coefficients are
+        dimensionless and stored as given (``derivative`` is then per radian).
+        """
+        alpha = as_float_array(alpha_deg) * (math.pi / 180.0)
+        cols = [as_float_array(c) for c in (cd, cl, cm)]
+        shapes = [tuple(c.shape) for c in cols]
+        if len(set(shapes)) != 1 or len(shapes[0]) != 1:
+            raise ValueError(f"cd, cl, cm must be 1-D of equal length; got shapes {shapes}.")
+        return cls(alpha, jnp.stack(cols, axis=-1), extrapolation=extrapolation, bc_type=bc_type)
+
+    def __call__(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
+        return cubic_spline_eval(
+            self.alpha,
+            self.values,
+            alpha,
+            bc_type=self.bc_type,
+            extrapolation=self.extrapolation,
+            name="alpha",
+        )
+
+    def derivative(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
+        return cubic_spline_eval(
+            self.alpha,
+            self.values,
+            alpha,
+            bc_type=self.bc_type,
+            extrapolation=self.extrapolation,
+            derivative=1,
+            name="alpha",
+        )
+
+
+class PolynomialStaticCoefficients(AbstractStaticCoefficients):
+    """``C_j(alpha) = sum_p c[j, p] alpha^p`` (alpha in rad, ascending powers), j = D, L, M.
+
+    Fields:
+        coefficients: (3, deg + 1), row j = ``(C_D, C_L, C_M)[j]``, column p = coefficient of
+            ``alpha^p`` (per rad^p).  Valid for any alpha (no range policy).
+    """
+
+    coefficients: Float[Array, "3 p"]
+
+    def __init__(self, coefficients: ArrayLike):
+        self.coefficients = as_float_array(coefficients)
+
+    def __check_init__(self):
+        c = concrete_or_none(self.coefficients)
+        if c is None:
+            return
+        if c.ndim != 2 or c.shape[0] != 3 or c.shape[1] < 1:
+            raise ValueError(
+                f"coefficients must have shape (3, deg + 1); got {tuple(c.shape)}."
+            )
+        bad = ~np.isfinite(c)
+        if np.any(bad):
+            j, p = (int(i) for i in np.argwhere(bad)[0])
+            raise ValueError(
+                f"coefficients[{j}, {p}] ({COEFFICIENT_NAMES[j]}, power {p}) is not finite: "
+                f"{fmt_value(c[j, p])}."
+            )
+
+    @staticmethod
+    def _horner(coeffs: Array, alpha: Array) -> Array:
+        # coeffs: (3, P) ascending; returns alpha.shape + (3,)
+        a = alpha[..., None]
+        out = jnp.broadcast_to(coeffs[:, -1], alpha.shape + (3,))
+        for p in range(coeffs.shape[1] - 2, -1, -1):
+            out = out * a + coeffs[:, p]
+        return out
+
+    def __call__(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
+        return self._horner(self.coefficients, as_float_array(alpha))
+
+    def derivative(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
+        alpha = as_float_array(alpha)
+        P = self.coefficients.shape[1]
+        if P == 1:
+            return jnp.zeros(alpha.shape + (3,), dtype=jnp.result_type(alpha, self.coefficients))
+        powers = jnp.arange(1, P, dtype=self.coefficients.dtype)
+        return self._horner(self.coefficients[:, 1:] * powers, alpha)
+
+
+class LinearStaticCoefficients(AbstractStaticCoefficients):
+    """Linearised coefficients ``C_j(alpha) = values_j + slopes_j (alpha - alpha0)`` (alpha rad).
+
+    Fields:
+        values: (3,) ``(C_D, C_L, C_M)`` at ``alpha0``.
+        slopes: (3,) ``(C_D', C_L', C_M')`` per rad.
+        alpha0: reference angle [rad] (default 0).
+
+    Example: IABSE TG3.1 flat plate (REFERENCE_CASES): ``values = (0, 0, 0)``,
+    ``slopes = (0, 2 pi, pi/2)``; see :meth:`flat_plate`.
+    """
+
+    values: Float[Array, " 3"]
+    slopes: Float[Array, " 3"]
+    alpha0: Float[Array, ""]
+
+    def __init__(self, values: ArrayLike, slopes: ArrayLike, alpha0: ArrayLike = 0.0):
+        self.values = as_float_array(values)
+        self.slopes = as_float_array(slopes)
+        self.alpha0 = as_float_array(alpha0)
+
+    def __check_init__(self):
+        for name in ("values", "slopes"):
+            v = concrete_or_none(getattr(self, name))
+            if v is None:
+                continue
+            if v.shape != (3,):
+                raise ValueError(f"{name} must have shape (3,); got {tuple(v.shape)}.")
+            bad = ~np.isfinite(v)
+            if np.any(bad):
+                j = int(np.argmax(bad))
+                raise ValueError(f"{name}[{j}] ({COEFFICIENT_NAMES[j]}) is not finite: {fmt_value(v[j])}.")
+        a0 = concrete_or_none(self.alpha0)
+        if a0 is not None and (a0.shape != () or not np.isfinite(a0)):
+            raise ValueError(f"alpha0 must be a finite scalar (rad); got {fmt_value(a0)}.")
+
+    @classmethod
+    def flat_plate(cls) -> "LinearStaticCoefficients":
+        """Thin-airfoil flat plate: ``C_D = C_L = C_M = 0``, ``C_L' = 2 pi``, ``C_M' = pi/2``
+        (moment about mid-chord, nose-up; IABSE TG3.1 step 1.1a)."""
+        return cls(jnp.zeros(3), jnp.array([0.0, 2.0 * math.pi, 0.5 * math.pi]))
+
+    def __call__(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
+        alpha = as_float_array(alpha)
+        return self.values + self.slopes * (alpha - self.alpha0)[..., None]
+
+    def derivative(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
+        alpha = as_float_array(alpha)
+        return jnp.broadcast_to(self.slopes, alpha.shape + (3,))
+
