@@ -487,7 +487,10 @@ def _spline_eval(x, y, xq, bc_type, extrapolation, derivative):
     y2 = y.reshape(n, -1)
     s = cubic_spline_slopes(x, y2, bc_type)
     xc = jnp.clip(xq, x[0], x[-1])
-    i = jnp.clip(jnp.searchsorted(x, xc, side="right") - 1, 0, n - 2)
+    # "compare_all" is branch-free and far faster than the default binary-search loop for the small
+    # tables of bridge aerodynamics (inside a scan step it avoids a nested while loop).
+    method = "compare_all" if n <= 256 else "scan"
+    i = jnp.clip(jnp.searchsorted(x, xc, side="right", method=method) - 1, 0, n - 2)
     h = (x[i + 1] - x[i])[..., None]
     t = (xc - x[i])[..., None]
     yi, yj, si, sj = y2[i], y2[i + 1], s[i], s[i + 1]
