@@ -1,9 +1,61 @@
-"""Wind inputs: mean wind plus deterministic gusts (harmonics, user time series).
+"""Wind inputs: mean wind plus deterministic gusts (harmonics, user time series), turbulence spectra
+and coherence, multi-point stochastic fields (spectral representation) and LF/HF band splitting.
 
-Stochastic turbulent fields (spectra, coherence, spectral representation) arrive with the buffeting
-issue and plug into the same :class:`AbstractWind` interface.
+Every wind plugs into the same :class:`AbstractWind` interface; stochastic fields are generated as
+:class:`TimeSeriesWind` records by :class:`SpectralRepresentation`.
 """
 
+from .coherence import (
+    AbstractCoherence,
+    DavenportCoherence,
+    ExponentialCoherence,
+    coherence_matrix,
+    davenport_coherence,
+    exponential_coherence,
+    node_positions,
+)
 from .deterministic import AbstractWind, HarmonicWind, SteadyWind, TimeSeriesWind
+from .filters import band_split, cutoff_from_reduced_velocity, lowpass_transfer, split_wind
+from .spectra import (
+    C22_TABLE1,
+    AbstractSpectrum,
+    KaimalSpectrum,
+    N400Spectrum,
+    VonKarmanSpectrum,
+    kaimal_psd_hz,
+    n400_psd_hz,
+    one_sided_hz_to_two_sided_omega,
+    two_sided_omega_to_one_sided_hz,
+    von_karman_psd_hz,
+)
+from .stochastic import SpectralRepresentation, factorise_psd_matrix
 
-__all__ = ["AbstractWind", "HarmonicWind", "SteadyWind", "TimeSeriesWind"]
+__all__ = [
+    "AbstractWind",
+    "HarmonicWind",
+    "SteadyWind",
+    "TimeSeriesWind",
+    "AbstractSpectrum",
+    "VonKarmanSpectrum",
+    "KaimalSpectrum",
+    "N400Spectrum",
+    "C22_TABLE1",
+    "von_karman_psd_hz",
+    "kaimal_psd_hz",
+    "n400_psd_hz",
+    "one_sided_hz_to_two_sided_omega",
+    "two_sided_omega_to_one_sided_hz",
+    "AbstractCoherence",
+    "DavenportCoherence",
+    "ExponentialCoherence",
+    "davenport_coherence",
+    "exponential_coherence",
+    "coherence_matrix",
+    "node_positions",
+    "SpectralRepresentation",
+    "factorise_psd_matrix",
+    "band_split",
+    "split_wind",
+    "cutoff_from_reduced_velocity",
+    "lowpass_transfer",
+]

@@ -1,0 +1,476 @@
+"""Monte Carlo buffeting ensembles: time-domain runs vmapped over PRNG keys and mean speeds with the
+statistics accumulated in the scan carry (memory independent of the record length).
+
+One ensemble member = one turbulent field (:class:`jaxaero.wind.SpectralRepresentation`, key in →
+field out) and one coupled aeroelastic run with any force model, integrated exactly as
+:func:`jaxaero.simulate.simulate` does (classical RK4 at a fixed step, internal aerodynamic states
+integrated with the structure, the model's discrete ``update`` once per step, divergence/non-finite
+status with the state frozen at its last valid value).  Instead of saving the trajectory the scan
+carries, per output channel (node displacements q = (y, z, θ) at every node, and the generalised
+coordinates η),
+
+* count, mean and the sum of squared deviations (Chan–Welford block updates; numerically stable in
+  float32), hence standard deviation σ and RMS;
+* running maximum and minimum;
+* the Welch PSD of q (one-sided, Hz; periodic Hann window, 50 % overlap, constant detrend per segment —
+  identical to ``scipy.signal.welch(x, fs=1/dt, nperseg=nperseg)``), accumulated segment by segment.
+
+The first ``discard_steps`` steps (start-up transient from rest) are excluded from the statistics.
+
+``run_ensemble`` vmaps members over (key, U), runs the batch in chunks (one compilation, a progress
+bar), and can shard every chunk over all visible devices with ``jax.sharding`` (a 1-D mesh over the
+batch axis).  Several hosts: call ``jax.distributed.initialize()`` on every process first; then
+``jax.devices()`` lists the devices of all hosts and the same mesh spans them (each process must call
+``run_ensemble`` with identical arguments; the results are gathered to every host).
+
+The simulator (``jaxaero.simulate``) has no accumulator hook yet, so this module contains a **private
+copy of its coupled step** (:func:`_coupled_step_factory`, marked as such) that reuses the simulator's
+``_rk4``/``_matvec`` helpers and status codes; a public ``simulate.make_step`` would remove the copy.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from .forces.base import AbstractForceModel, Kinematics
+from .simulate import DIVERGED, NONFINITE, STATUS_MESSAGES, SUCCESS, _matvec, _rk4
+from .structure import AbstractStructure
+from .wind.deterministic import AbstractWind
+from .wind.stochastic import SpectralRepresentation
+
+__all__ = [
+    "MemberStatistics",
+    "EnsembleResult",
+    "streaming_statistics",
+    "member_statistics",
+    "run_ensemble",
+    "welch_frequencies",
+    "SUCCESS",
+    "DIVERGED",
+    "NONFINITE",
+    "STATUS_MESSAGES",
+]
+
+
+class MemberStatistics(eqx.Module):
+    """Streaming statistics of one run (or, with leading batch axes, of many).
+
+    Fields (q channels are (nodes, 3) = (y [m], z [m], θ [rad]); η channels (modes,)):
+        count: number of samples in the statistics (after the discarded transient).
+        q_mean, q_std, q_max, q_min: (…, nodes, 3).  ``q_std`` uses 1/count (population variance).
+        eta_mean, eta_std, eta_max, eta_min: (…, modes).
+        q_psd: (…, nodes, 3, nperseg//2 + 1) one-sided Welch PSD in Hz of q [m²/Hz, rad²/Hz].
+        n_segments: Welch segments averaged.
+        status: SUCCESS / DIVERGED / NONFINITE (:mod:`jaxaero.simulate`); diverged_step (−1 if none).
+    """
+
+    count: Int[Array, "..."]
+    q_mean: Float[Array, "... nodes 3"]
+    q_std: Float[Array, "... nodes 3"]
+    q_max: Float[Array, "... nodes 3"]
+    q_min: Float[Array, "... nodes 3"]
+    eta_mean: Float[Array, "... modes"]
+    eta_std: Float[Array, "... modes"]
+    eta_max: Float[Array, "... modes"]
+    eta_min: Float[Array, "... modes"]
+    q_psd: Float[Array, "... nodes 3 nf"]
+    n_segments: Int[Array, "..."]
+    status: Int[Array, "..."]
+    diverged_step: Int[Array, "..."]
+
+    @property
+    def q_rms(self):
+        """Root mean square of q about zero, sqrt(σ² + mean²)."""
+        return jnp.sqrt(self.q_std**2 + self.q_mean**2)
+
+
+def welch_frequencies(nperseg: int, dt: float) -> np.ndarray:
+    """Frequencies (Hz) of the Welch PSD bins: k / (nperseg dt), k = 0 … nperseg/2."""
+    return np.fft.rfftfreq(int(nperseg), d=float(dt))
+
+
+# ------------------------------------------------------------------------------------------------
+# PRIVATE COPY of the coupled step of jaxaero.simulate.simulate (kept in sync by hand).
+# ------------------------------------------------------------------------------------------------
+
+
+def _coupled_step_factory(structure, model, wind, dt, divergence_limit, dtype):
+    """Private copy of ``jaxaero.simulate.simulate``'s coupled RK4 step (same algebra, same status
+    logic).  Returns (carry0_fn, step, observe)."""
+    n_modes = structure.n_modes
+    n_nodes = structure.n_nodes
+    A = structure.state_matrix()
+    Minv = jnp.linalg.inv(structure.mass_matrix())
+    phi = structure.mode_shapes.reshape(n_nodes * 3, n_modes)
+    G = Minv @ (phi * jnp.repeat(structure.weights, 3)[:, None]).T
+    zeros3 = jnp.zeros((n_nodes, 3), dtype)
+    limit = jnp.array([divergence_limit[0], divergence_limit[0], divergence_limit[1]], dtype)
+
+    def kinematics(eta, eta_dot):
+        q = _matvec(phi, eta).reshape(n_nodes, 3)
+        qd = _matvec(phi, eta_dot).reshape(n_nodes, 3)
+        return Kinematics(q, qd, zeros3)
+
+    def sample(t):
+        return wind.evaluate(t).broadcast((n_nodes,))
+
+    def rhs(t, x):
+        eta, eta_dot, s = x
+        kin = kinematics(eta, eta_dot)
+        w = sample(t)
+        F = model.forces(s, kin, w)
+        xdot = _matvec(A, jnp.concatenate([eta, eta_dot]))
+        eta_ddot = xdot[n_modes:] + _matvec(G, F.reshape(-1))
+        return (eta_dot, eta_ddot, model.state_derivative(s, kin, w)), F
+
+    def carry0(eta0, eta_dot0):
+        s0 = model.init(kinematics(eta0, eta_dot0), sample(jnp.asarray(0.0, dtype)))
+        return ((eta0, eta_dot0, s0), jnp.asarray(SUCCESS), jnp.asarray(-1), jnp.asarray(0))
+
+    def step(carry):
+        x, status, div_step, k = carry
+        t = (k * dt).astype(dtype)
+        new, _ = _rk4(rhs, t, x, dt)
+        eta_n, eta_dot_n, s_n = new
+        s_n = model.update(s_n, kinematics(eta_n, eta_dot_n), sample(t + dt), dt)
+        new = (eta_n, eta_dot_n, s_n)
+        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(new)]))
+        q_new = _matvec(phi, jnp.where(finite, eta_n, 0.0))
+        within = jnp.all(jnp.abs(q_new.reshape(n_nodes, 3)) <= limit)
+        fresh = status == SUCCESS
+        new_status = jnp.where(fresh & ~finite, NONFINITE, jnp.where(fresh & ~within, DIVERGED, status))
+        bad = new_status != SUCCESS
+        x_next = jax.tree_util.tree_map(lambda a, b: jnp.where(bad, a, b), x, new)
+        div_step = jnp.where(fresh & bad, k, div_step)
+        # observation of the state at the start of the step (as simulate saves it)
+        obs = jnp.concatenate([_matvec(phi, x[0]), x[0]])
+        return (x_next, new_status, div_step, k + 1), obs
+
+    return carry0, step
+
+
+# ------------------------------------------------------------------------------------------------
+# Streaming accumulators
+# ------------------------------------------------------------------------------------------------
+
+
+def _moments_merge(acc, block):
+    """Chan et al. merge of (count, mean, M2, max, min) with a block (b, ch)."""
+    n, mean, m2, mx, mn = acc
+    b = block.shape[0]
+    bmean = jnp.mean(block, axis=0)
+    bm2 = jnp.sum((block - bmean) ** 2, axis=0)
+    tot = n + b
+    delta = bmean - mean
+    mean_new = mean + delta * (b / tot)
+    m2_new = m2 + bm2 + delta**2 * (n * b / tot)
+    return (tot, mean_new, m2_new, jnp.maximum(mx, block.max(axis=0)), jnp.minimum(mn, block.min(axis=0)))
+
+
+def _check_int(name, v, minimum):
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
+        raise ValueError(f"{name} must be an int >= {minimum}, got {v!r}")
+    return int(v)
+
+
+def streaming_statistics(
+    structure: AbstractStructure,
+    model: AbstractForceModel,
+    wind: AbstractWind,
+    *,
+    dt: float,
+    n_steps: int,
+    discard_steps: int = 0,
+    nperseg: int = 1024,
+    eta0=None,
+    eta_dot0=None,
+    divergence_limit: tuple[float, float] = (50.0, 1.0),
+) -> MemberStatistics:
+    """One coupled run (as :func:`jaxaero.simulate.simulate`) returning streaming statistics of the
+    samples k = discard_steps … n_steps − 1 instead of the trajectory.  Pure: ``jit``, ``vmap`` and
+    ``grad`` (through the scan) apply.  ``nperseg`` (even) is the Welch segment length in samples; the
+    statistics window must hold at least one segment."""
+    if not (float(dt) > 0):
+        raise ValueError(f"dt must be > 0, got {dt!r}")
+    n_steps = _check_int("n_steps", n_steps, 1)
+    discard_steps = _check_int("discard_steps", discard_steps, 0)
+    nperseg = _check_int("nperseg", nperseg, 2)
+    if nperseg % 2:
+        raise ValueError(f"nperseg must be even, got {nperseg}")
+    n_stat = n_steps - discard_steps
+    if n_stat < nperseg:
+        raise ValueError(
+            f"the statistics window n_steps - discard_steps = {n_stat} samples is shorter than one Welch "
+            f"segment (nperseg = {nperseg})"
+        )
+    wind.check_covers(n_steps * dt)
+    hop = nperseg // 2
+    n_blocks = n_stat // hop
+    rest = n_stat - n_blocks * hop
+    dtype = structure.mode_shapes.dtype
+    n_modes, n_nodes = structure.n_modes, structure.n_nodes
+    eta0 = jnp.zeros(n_modes, dtype) if eta0 is None else jnp.asarray(eta0, dtype)
+    eta_dot0 = jnp.zeros(n_modes, dtype) if eta_dot0 is None else jnp.asarray(eta_dot0, dtype)
+    carry0_fn, step = _coupled_step_factory(structure, model, wind, dt, divergence_limit, dtype)
+    carry = carry0_fn(eta0, eta_dot0)
+    n_ch = 3 * n_nodes + n_modes
+    n_q = 3 * n_nodes
+
+    if discard_steps:
+        carry, _ = jax.lax.scan(lambda c, _: (step(c)[0], None), carry, None, length=discard_steps)
+
+    window = (0.5 - 0.5 * jnp.cos(2 * jnp.pi * jnp.arange(nperseg) / nperseg)).astype(dtype)
+    scale = dt / jnp.sum(window**2)
+    nf = hop + 1
+    onesided = jnp.full(nf, 2.0, dtype).at[0].set(1.0).at[-1].set(1.0)
+
+    def block_scan(c, length):
+        return jax.lax.scan(lambda cc, _: step(cc), c, None, length=length)
+
+    big = jnp.asarray(jnp.inf, dtype)
+    mom0 = (jnp.asarray(0, dtype), jnp.zeros(n_ch, dtype), jnp.zeros(n_ch, dtype),
+            jnp.full(n_ch, -big), jnp.full(n_ch, big))
+    # first block (no complete segment yet)
+    carry, blk = block_scan(carry, hop)
+    mom = _moments_merge(mom0, blk)
+    psd0 = jnp.zeros((n_q, nf), dtype)
+
+    def outer(c, _):
+        sim, mom, prev, psd = c
+        sim, blk = block_scan(sim, hop)
+        mom = _moments_merge(mom, blk)
+        seg = jnp.concatenate([prev, blk[:, :n_q]], axis=0)  # (nperseg, n_q)
+        seg = seg - jnp.mean(seg, axis=0)
+        X = jnp.fft.rfft(seg * window[:, None], axis=0)
+        psd = psd + (jnp.abs(X) ** 2).T * scale * onesided
+        return (sim, mom, blk[:, :n_q], psd), None
+
+    (carry, mom, _, psd), _ = jax.lax.scan(outer, (carry, mom, blk[:, :n_q], psd0), None, length=n_blocks - 1)
+    if rest:
+        carry, blk = block_scan(carry, rest)
+        mom = _moments_merge(mom, blk)
+    n_seg = n_blocks - 1
+    psd = psd / n_seg
+    _, status, div_step, _ = carry
+    count, mean, m2, mx, mn = mom
+    std = jnp.sqrt(m2 / count)
+    q = lambda a: a[:n_q].reshape(n_nodes, 3)  # noqa: E731
+    e = lambda a: a[n_q:]  # noqa: E731
+    return MemberStatistics(
+        count=jnp.asarray(n_stat), q_mean=q(mean), q_std=q(std), q_max=q(mx), q_min=q(mn),
+        eta_mean=e(mean), eta_std=e(std), eta_max=e(mx), eta_min=e(mn),
+        q_psd=psd.reshape(n_nodes, 3, nf), n_segments=jnp.asarray(n_seg), status=status, diverged_step=div_step,
+    )
+
+
+def member_statistics(
+    structure: AbstractStructure,
+    model: AbstractForceModel,
+    generator: SpectralRepresentation,
+    key,
+    U,
+    *,
+    n_steps: int | None = None,
+    dt: float | None = None,
+    discard_steps: int = 0,
+    nperseg: int = 1024,
+    divergence_limit: tuple[float, float] = (50.0, 1.0),
+) -> MemberStatistics:
+    """One ensemble member: field ``generator.sample(key, U)`` then :func:`streaming_statistics`.
+    ``dt`` defaults to the generator's; ``n_steps`` to the whole record.  Vmappable over key, U and any
+    array in structure/model (designs); differentiable w.r.t. them with the key held fixed (common
+    random numbers)."""
+    dt = generator.dt if dt is None else float(dt)
+    if n_steps is None:
+        n_steps = int(math.floor((generator.n_samples - 1) * generator.dt / dt + 1e-9))
+    wind = generator.sample(key, U)
+    return streaming_statistics(structure, model, wind, dt=dt, n_steps=n_steps, discard_steps=discard_steps,
+                                nperseg=nperseg, divergence_limit=divergence_limit)
+
+
+# ------------------------------------------------------------------------------------------------
+# Ensemble driver
+# ------------------------------------------------------------------------------------------------
+
+
+class EnsembleResult(eqx.Module):
+    """Per-member statistics of an ensemble over mean speeds × samples.
+
+    Fields: ``U`` (n_U,) mean speeds (m/s); ``stats`` a :class:`MemberStatistics` whose arrays have
+    leading axes (n_U, n_samples); ``f`` (nf,) Welch frequencies (Hz); ``wall_seconds``.
+    """
+
+    U: np.ndarray
+    stats: MemberStatistics
+    f: np.ndarray
+    wall_seconds: float = eqx.field(static=True)
+
+    @property
+    def ok(self) -> np.ndarray:
+        """(n_U, n_samples) True where the member finished with SUCCESS."""
+        return np.asarray(self.stats.status) == SUCCESS
+
+    def status_counts(self) -> list[dict]:
+        """Per speed, the number of members with each status message."""
+        st = np.asarray(self.stats.status)
+        return [{STATUS_MESSAGES[c]: int((row == c).sum()) for c in STATUS_MESSAGES} for row in st]
+
+    def q_std(self, z: float = 1.96):
+        """Ensemble σ of q per speed over successful members, ``sqrt(mean_i σ_i²)``, and its Monte Carlo
+        half-width ``z · SE`` (delta method: SE(σ) = SE(σ²)/(2σ)); each (n_U, nodes, 3)."""
+        s2 = np.asarray(self.stats.q_std) ** 2
+        ok = self.ok[..., None, None]
+        n = ok.sum(axis=1)
+        n_safe = np.maximum(n, 1)
+        mean = np.where(ok, s2, 0).sum(axis=1) / n_safe
+        var = np.where(ok, (s2 - mean[:, None]) ** 2, 0).sum(axis=1) / np.maximum(n - 1, 1)
+        sigma = np.sqrt(mean)
+        half = z * np.sqrt(var / n_safe) / (2 * np.maximum(sigma, np.finfo(float).tiny))
+        sigma = np.where(n > 0, sigma, np.nan)
+        return sigma, np.where(n > 1, half, np.nan)
+
+    def q_psd(self):
+        """Ensemble-averaged Welch PSD of q over successful members, (n_U, nodes, 3, nf)."""
+        ok = self.ok[..., None, None, None]
+        p = np.asarray(self.stats.q_psd)
+        return np.where(ok, p, 0).sum(axis=1) / np.maximum(ok.sum(axis=1), 1)
+
+    def q_extremes(self):
+        """Mean over successful members of the record maxima and minima of q, each (n_U, nodes, 3)."""
+        ok = self.ok[..., None, None]
+        n = np.maximum(ok.sum(axis=1), 1)
+        return (np.where(ok, np.asarray(self.stats.q_max), 0).sum(axis=1) / n,
+                np.where(ok, np.asarray(self.stats.q_min), 0).sum(axis=1) / n)
+
+
+class _Progress:
+    def __init__(self, total, enabled, stream=None):
+        self.total, self.enabled, self.done = total, enabled, 0
+        self.stream = stream or sys.stderr
+        self.t0 = time.perf_counter()
+
+    def update(self, n):
+        self.done += n
+        if not self.enabled:
+            return
+        frac = self.done / self.total
+        bar = "#" * int(30 * frac)
+        rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
+        self.stream.write(f"\rensemble [{bar:<30}] {self.done}/{self.total} members ({rate:.1f}/s)")
+        if self.done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _resolve_devices(devices):
+    if devices is None:
+        return None
+    if devices == "all":
+        devs = jax.devices()
+        return devs if len(devs) > 1 else None
+    return list(devices)
+
+
+@eqx.filter_jit
+def _batched_members(structure, model, generator, key_data, U, options):
+    """vmap of :func:`member_statistics` over (raw key data, U); module level so that repeated ensembles
+    with the same shapes and options reuse one compilation."""
+    n_steps, dt_run, discard_steps, nperseg, limit = options
+
+    def member(kd, u):
+        return member_statistics(structure, model, generator, jax.random.wrap_key_data(kd), u, n_steps=n_steps,
+                                 dt=dt_run, discard_steps=discard_steps, nperseg=nperseg, divergence_limit=limit)
+
+    return jax.vmap(member)(key_data, U)
+
+
+def run_ensemble(
+    structure: AbstractStructure,
+    model: AbstractForceModel,
+    generator: SpectralRepresentation,
+    U,
+    n_samples: int,
+    *,
+    seed: int = 0,
+    keys=None,
+    n_steps: int | None = None,
+    dt: float | None = None,
+    discard_steps: int = 0,
+    nperseg: int = 1024,
+    chunk_size: int = 64,
+    devices="all",
+    progress: bool = False,
+    divergence_limit: tuple[float, float] = (50.0, 1.0),
+) -> EnsembleResult:
+    """Monte Carlo ensemble of ``n_samples`` members at every mean speed in ``U``.
+
+    Members are vmapped over (key, U); keys default to ``jax.random.split(jax.random.key(seed),
+    n_samples)`` and are reused at every speed (common random numbers across speeds).  The flattened
+    batch runs in chunks of ``chunk_size`` (rounded up to a multiple of the device count; the last chunk
+    padded and trimmed), each chunk sharded over ``devices`` ("all": every visible device when there are
+    several; None: default device; or a list).  Statistics per member; a diverging member (e.g. beyond
+    flutter) gets its own status without affecting the others.  Returns :class:`EnsembleResult`.
+    """
+    n_samples = _check_int("n_samples", n_samples, 1)
+    chunk_size = _check_int("chunk_size", chunk_size, 1)
+    U = np.atleast_1d(np.asarray(U, dtype=float))
+    if U.ndim != 1 or not np.all(np.isfinite(U)) or (U <= 0).any():
+        raise ValueError(f"U: mean speeds must be finite and > 0 (m/s), got {U!r}")
+    if keys is None:
+        keys = jax.random.split(jax.random.key(seed), n_samples)
+    keys = jnp.asarray(keys) if not isinstance(keys, jax.Array) else keys
+    if jnp.issubdtype(keys.dtype, jax.dtypes.prng_key):
+        key_data = np.asarray(jax.random.key_data(keys))
+    else:
+        key_data = np.asarray(keys, dtype=np.uint32)
+    if key_data.shape[0] != n_samples:
+        raise ValueError(f"keys: expected {n_samples} keys, got {key_data.shape[0]}")
+    dt_run = generator.dt if dt is None else float(dt)
+    if n_steps is None:
+        n_steps = int(math.floor((generator.n_samples - 1) * generator.dt / dt_run + 1e-9))
+
+    n_U = U.shape[0]
+    flat_U = np.repeat(U, n_samples)
+    flat_k = np.tile(key_data, (n_U,) + (1,) * (key_data.ndim - 1))
+    total = flat_U.shape[0]
+    devs = _resolve_devices(devices)
+    n_dev = 1 if devs is None else len(devs)
+    chunk = -(-min(chunk_size, total) // n_dev) * n_dev
+    dtype = structure.mode_shapes.dtype
+
+    options = (n_steps, dt_run, discard_steps, nperseg, tuple(float(v) for v in divergence_limit))
+    batched = lambda kd, uu: _batched_members(structure, model, generator, kd, uu.astype(dtype), options)  # noqa: E731
+    if devs is not None:
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        mesh = Mesh(np.asarray(devs), ("batch",))
+        sharding = NamedSharding(mesh, PartitionSpec("batch"))
+    bar = _Progress(total, progress)
+    outs = []
+    t0 = time.perf_counter()
+    for start in range(0, total, chunk):
+        stop = min(start + chunk, total)
+        kd = flat_k[start:stop]
+        uu = flat_U[start:stop]
+        pad = chunk - (stop - start)
+        if pad:
+            kd = np.concatenate([kd, np.repeat(kd[-1:], pad, axis=0)])
+            uu = np.concatenate([uu, np.repeat(uu[-1:], pad)])
+        kd, uu = jnp.asarray(kd), jnp.asarray(uu)
+        if devs is not None:
+            kd, uu = jax.device_put(kd, sharding), jax.device_put(uu, sharding)
+        res = batched(kd, uu)
+        res = jax.tree_util.tree_map(lambda a: np.asarray(a)[: stop - start], res)
+        outs.append(res)
+        bar.update(stop - start)
+    wall = time.perf_counter() - t0
+    stats = jax.tree_util.tree_map(lambda *a: np.concatenate(a).reshape((n_U, n_samples) + a[0].shape[1:]), *outs)
+    return EnsembleResult(U, stats, welch_frequencies(nperseg, dt_run), wall)

@@ -1,0 +1,157 @@
+"""Monte Carlo ensembles with streaming statistics (jaxaero.ensemble).
+
+Reference numbers: the stored trajectory of ``jaxaero.simulate.simulate`` with NumPy statistics and
+``scipy.signal.welch`` (independent computation of the streaming accumulators); the frequency-domain
+RMS of :mod:`jaxaero.buffeting` (theory for a linear model) within the Monte Carlo confidence interval;
+central finite differences with common random numbers for the gradient.
+"""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.signal
+
+from jaxaero.aero.static import LinearStaticCoefficients
+from jaxaero.buffeting import BuffetingAerodynamics, buffeting_response
+from jaxaero.ensemble import DIVERGED, SUCCESS, member_statistics, run_ensemble, streaming_statistics
+from jaxaero.forces.quasi_steady import LinearQuasiSteady
+from jaxaero.simulate import simulate
+from jaxaero.structure import section_model
+from jaxaero.wind import DavenportCoherence, SpectralRepresentation, VonKarmanSpectrum
+
+# K17-like 3-DOF section (REFERENCE_CASES: B = 33.15 m, m = 28.71 t/m, I = 2992 t·m²/m, 0.401/0.444/0.913 Hz,
+# ζ = 1 %), linear static coefficients (qualitative), LQS with aerodynamic centre at B/4
+B = 33.15
+STRUCT = section_model(28710.0, 2.992e6, [0.401, 0.444, 0.913], 0.01)
+MODEL = LinearQuasiSteady(LinearStaticCoefficients([0.8, -0.2, 0.05], [0.5, 4.0, 1.0]), B, rho=1.225,
+                          aero_centre=(0.0, 0.25, 0.25))
+SPEC = VonKarmanSpectrum((0.12, 0.10, 0.06), (140.0, 50.0, 56.0))  # K17 §4 (I_v, L_v added)
+COH = DavenportCoherence(8.0)
+
+
+def _gen(duration, dt_wind, f_max=3.0):
+    return SpectralRepresentation(SPEC, COH, [0.0], dt=dt_wind, n_samples=int(round(duration / dt_wind)) + 1,
+                                  f_max=f_max, components=("u", "w"))
+
+
+def test_streaming_statistics_equal_stored_trajectory_and_scipy_welch():
+    # independent: simulate() trajectory → numpy mean/std/max/min and scipy.signal.welch (same defaults)
+    dt, n, disc, nper = 0.05, 2200, 200, 256
+    gen = _gen(n * dt, dt)
+    wind = gen.sample(jax.random.key(0), 40.0)
+    st = streaming_statistics(STRUCT, MODEL, wind, dt=dt, n_steps=n, discard_steps=disc, nperseg=nper)
+    ref = simulate(STRUCT, MODEL, wind, dt=dt, n_steps=n)
+    q = np.asarray(ref.q)[disc:, 0, :]  # (samples, 3)
+    np.testing.assert_allclose(np.asarray(st.q_mean)[0], q.mean(axis=0), rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(np.asarray(st.q_std)[0], q.std(axis=0), rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(st.q_max)[0], q.max(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(st.q_min)[0], q.min(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(st.eta_std), np.asarray(ref.eta)[disc:].std(axis=0), rtol=1e-9)
+    f, P = scipy.signal.welch(q, fs=1 / dt, nperseg=nper, axis=0)
+    np.testing.assert_allclose(np.asarray(st.q_psd)[0], P.T, rtol=1e-8, atol=1e-12 * P.max())
+    assert int(st.status) == SUCCESS and int(st.count) == n - disc
+
+
+def test_ensemble_rms_equals_frequency_domain_rms_section():
+    # acceptance: linear model (LQS, unit admittance): ensemble σ of every DOF = frequency-domain σ within
+    # the Monte Carlo interval, |σ_MC − σ_FD| ≤ 3.5 SE (SE from the spread of the members' σ², delta
+    # method).  Wind sampled at dt/2 so the RK4 half-step stages read exact field values.
+    U, dt, T, disc = 40.0, 0.05, 600.0, 1200
+    gen = _gen(T + disc * dt, dt / 2)
+    res = run_ensemble(STRUCT, MODEL, gen, [U], 64, seed=11, dt=dt, discard_steps=disc, nperseg=1024,
+                       chunk_size=64, devices=None)
+    sigma, half = res.q_std(z=3.5)
+    fd = buffeting_response(STRUCT, BuffetingAerodynamics(MODEL, B), U, SPEC, f_max=gen.f_max, f_min=1e-3)
+    err = np.abs(sigma[0, 0] - np.asarray(fd.node_std)[0])
+    assert np.all(err <= half[0, 0]), (sigma, np.asarray(fd.node_std), half)
+    assert np.all(half[0, 0] / sigma[0, 0] < 0.05)  # the interval is informative (< 5 %)
+    assert res.status_counts()[0]["success"] == 64
+
+
+def test_gradient_of_ensemble_rms_matches_finite_differences_crn():
+    # jax.grad of the ensemble-mean σ_θ² through the scan w.r.t. the torsional frequency vs central
+    # differences with the same keys (common random numbers)
+    dt, n, disc = 0.05, 800, 200
+    gen = _gen(n * dt, dt)
+    keys = jax.random.split(jax.random.key(5), 3)
+
+    def mean_var(f_theta):
+        st = section_model(28710.0, 2.992e6, jnp.stack([0.401, 0.444, f_theta]), 0.01)
+        stats = jax.vmap(lambda k: member_statistics(st, MODEL, gen, k, 40.0, n_steps=n, discard_steps=disc,
+                                                     nperseg=256))(keys)
+        return jnp.mean(stats.q_std[:, 0, 2] ** 2)
+
+    g = float(jax.jit(jax.grad(mean_var))(0.913))
+    h = 1e-5
+    f = jax.jit(mean_var)
+    fd = (float(f(0.913 + h)) - float(f(0.913 - h))) / (2 * h)
+    assert g == pytest.approx(fd, rel=1e-4)
+
+
+def test_per_member_status_and_chunking():
+    # torsional divergence of LQS above U_div = sqrt(k_θ/(½ρB²C_M′)) ≈ 382 m/s (theory): the members at
+    # 500 m/s diverge, those at 40 m/s are untouched and finite; results do not depend on chunking/padding
+    gen = _gen(30.0, 0.05)
+    kw = dict(seed=0, discard_steps=0, nperseg=128, chunk_size=4, devices=None)
+    res = run_ensemble(STRUCT, MODEL, gen, [40.0, 500.0], 3, **kw)  # 6 members: chunks of 4 and 2 (+2 pad)
+    st = np.asarray(res.stats.status)
+    assert (st[0] == SUCCESS).all() and (st[1] == DIVERGED).all()
+    assert np.isfinite(np.asarray(res.stats.q_std)).all()
+    alone = run_ensemble(STRUCT, MODEL, gen, [40.0], 3, **kw)  # 3 members: one chunk (+1 pad)
+    np.testing.assert_allclose(np.asarray(res.stats.q_std)[0], np.asarray(alone.stats.q_std)[0], rtol=1e-12)
+    assert np.asarray(alone.stats.q_std).shape == (1, 3, 1, 3)
+    sigma, _ = res.q_std()
+    assert np.isnan(sigma[1]).all() and np.isfinite(sigma[0]).all()
+    assert res.status_counts()[1]["diverged (limit exceeded)"] == 3
+
+
+def test_ensemble_bad_input():
+    gen = _gen(30.0, 0.05)
+    with pytest.raises(ValueError, match="n_samples must be an int >= 1"):
+        run_ensemble(STRUCT, MODEL, gen, [30.0], 0)
+    with pytest.raises(ValueError, match="mean speeds must be finite and > 0"):
+        run_ensemble(STRUCT, MODEL, gen, [0.0], 2)
+    wind = gen.sample(jax.random.key(0), 30.0)
+    with pytest.raises(ValueError, match="nperseg must be even"):
+        streaming_statistics(STRUCT, MODEL, wind, dt=0.05, n_steps=500, nperseg=255)
+    with pytest.raises(ValueError, match="shorter than one Welch segment"):
+        streaming_statistics(STRUCT, MODEL, wind, dt=0.05, n_steps=500, discard_steps=400, nperseg=256)
+    with pytest.raises(ValueError, match="record covers"):
+        streaming_statistics(STRUCT, MODEL, wind, dt=0.05, n_steps=700, nperseg=256)
+
+
+_SHARD_SCRIPT = textwrap.dedent(
+    """
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+    from jaxaero.aero.static import LinearStaticCoefficients
+    from jaxaero.ensemble import run_ensemble
+    from jaxaero.forces.quasi_steady import LinearQuasiSteady
+    from jaxaero.structure import section_model
+    from jaxaero.wind import DavenportCoherence, SpectralRepresentation, VonKarmanSpectrum
+    assert len(jax.devices()) == 4, jax.devices()
+    st = section_model(28710.0, 2.992e6, [0.401, 0.444, 0.913], 0.01)
+    m = LinearQuasiSteady(LinearStaticCoefficients([0.8, -0.2, 0.05], [0.5, 4.0, 1.0]), 33.15)
+    gen = SpectralRepresentation(VonKarmanSpectrum((0.12, 0.1, 0.06), (140.0, 50.0, 56.0)), DavenportCoherence(8.0),
+                                 [0.0], dt=0.05, n_samples=401, f_max=3.0, components=("u", "w"))
+    a = run_ensemble(st, m, gen, [30.0, 40.0], 3, seed=1, nperseg=64, chunk_size=4, devices="all")
+    b = run_ensemble(st, m, gen, [30.0, 40.0], 3, seed=1, nperseg=64, chunk_size=4, devices=None)
+    np.testing.assert_allclose(np.asarray(a.stats.q_std), np.asarray(b.stats.q_std), rtol=1e-10)
+    print("SHARDED-OK", len(jax.devices()))
+    """
+)
+
+
+def test_sharded_ensemble_over_four_host_devices():
+    # the same ensemble sharded over 4 (virtual CPU) devices equals the single-device result
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    out = subprocess.run([sys.executable, "-c", _SHARD_SCRIPT], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "SHARDED-OK 4" in out.stdout
