@@ -23,9 +23,8 @@ batch axis).  Several hosts: call ``jax.distributed.initialize()`` on every proc
 ``jax.devices()`` lists the devices of all hosts and the same mesh spans them (each process must call
 ``run_ensemble`` with identical arguments; the results are gathered to every host).
 
-The simulator (``jaxaero.simulate``) has no accumulator hook yet, so this module contains a **private
-copy of its coupled step** (:func:`_coupled_step_factory`, marked as such) that reuses the simulator's
-``_rk4``/``_matvec`` helpers and status codes; a public ``simulate.make_step`` would remove the copy.
+Members reuse the simulator's own coupled step (:class:`jaxaero.simulate.CoupledStep`), so ensemble
+and single runs integrate identically; only the carry differs (statistics instead of stored records).
 """
 
 from __future__ import annotations
@@ -40,8 +39,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from .forces.base import AbstractForceModel, Kinematics
-from .simulate import DIVERGED, NONFINITE, STATUS_MESSAGES, SUCCESS, _matvec, _rk4
+from .forces.base import AbstractForceModel
+from .simulate import DIVERGED, NONFINITE, STATUS_MESSAGES, SUCCESS, CoupledStep, _matvec
 from .structure import AbstractStructure
 from .wind.deterministic import AbstractWind
 from .wind.stochastic import SpectralRepresentation
@@ -97,64 +96,17 @@ def welch_frequencies(nperseg: int, dt: float) -> np.ndarray:
     return np.fft.rfftfreq(int(nperseg), d=float(dt))
 
 
-# ------------------------------------------------------------------------------------------------
-# PRIVATE COPY of the coupled step of jaxaero.simulate.simulate (kept in sync by hand).
-# ------------------------------------------------------------------------------------------------
-
-
 def _coupled_step_factory(structure, model, wind, dt, divergence_limit, dtype):
-    """Private copy of ``jaxaero.simulate.simulate``'s coupled RK4 step (same algebra, same status
-    logic).  Returns (carry0_fn, step, observe)."""
-    n_modes = structure.n_modes
-    n_nodes = structure.n_nodes
-    A = structure.state_matrix()
-    Minv = jnp.linalg.inv(structure.mass_matrix())
-    phi = structure.mode_shapes.reshape(n_nodes * 3, n_modes)
-    G = Minv @ (phi * jnp.repeat(structure.weights, 3)[:, None]).T
-    zeros3 = jnp.zeros((n_nodes, 3), dtype)
-    limit = jnp.array([divergence_limit[0], divergence_limit[0], divergence_limit[1]], dtype)
-
-    def kinematics(eta, eta_dot):
-        q = _matvec(phi, eta).reshape(n_nodes, 3)
-        qd = _matvec(phi, eta_dot).reshape(n_nodes, 3)
-        return Kinematics(q, qd, zeros3)
-
-    def sample(t):
-        return wind.evaluate(t).broadcast((n_nodes,))
-
-    def rhs(t, x):
-        eta, eta_dot, s = x
-        kin = kinematics(eta, eta_dot)
-        w = sample(t)
-        F = model.forces(s, kin, w)
-        xdot = _matvec(A, jnp.concatenate([eta, eta_dot]))
-        eta_ddot = xdot[n_modes:] + _matvec(G, F.reshape(-1))
-        return (eta_dot, eta_ddot, model.state_derivative(s, kin, w)), F
-
-    def carry0(eta0, eta_dot0):
-        s0 = model.init(kinematics(eta0, eta_dot0), sample(jnp.asarray(0.0, dtype)))
-        return ((eta0, eta_dot0, s0), jnp.asarray(SUCCESS), jnp.asarray(-1), jnp.asarray(0))
+    """The simulator's coupled step (:class:`jaxaero.simulate.CoupledStep`) with an observation of
+    (q at every node, η) at the start of each step.  Returns (carry0_fn, step)."""
+    stepper = CoupledStep(structure, model, wind, float(dt), tuple(float(v) for v in divergence_limit))
+    phi = structure.mode_shapes.reshape(structure.n_nodes * 3, structure.n_modes)
 
     def step(carry):
-        x, status, div_step, k = carry
-        t = (k * dt).astype(dtype)
-        new, _ = _rk4(rhs, t, x, dt)
-        eta_n, eta_dot_n, s_n = new
-        s_n = model.update(s_n, kinematics(eta_n, eta_dot_n), sample(t + dt), dt)
-        new = (eta_n, eta_dot_n, s_n)
-        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(new)]))
-        q_new = _matvec(phi, jnp.where(finite, eta_n, 0.0))
-        within = jnp.all(jnp.abs(q_new.reshape(n_nodes, 3)) <= limit)
-        fresh = status == SUCCESS
-        new_status = jnp.where(fresh & ~finite, NONFINITE, jnp.where(fresh & ~within, DIVERGED, status))
-        bad = new_status != SUCCESS
-        x_next = jax.tree_util.tree_map(lambda a, b: jnp.where(bad, a, b), x, new)
-        div_step = jnp.where(fresh & bad, k, div_step)
-        # observation of the state at the start of the step (as simulate saves it)
-        obs = jnp.concatenate([_matvec(phi, x[0]), x[0]])
-        return (x_next, new_status, div_step, k + 1), obs
+        carry, (eta, _, _) = stepper.step(carry)
+        return carry, jnp.concatenate([_matvec(phi, eta), eta])
 
-    return carry0, step
+    return stepper.init, step
 
 
 # ------------------------------------------------------------------------------------------------

@@ -113,6 +113,77 @@ def _nested_scan(step, carry, n_steps, save_every):
     return jax.lax.scan(block, carry, None, length=n_steps // save_every)
 
 
+class CoupledStep(eqx.Module):
+    """The coupled RK4 step of :func:`simulate` as a reusable pair, for drivers that accumulate their
+    own statistics in the scan carry (e.g. :mod:`jaxaero.ensemble`).
+
+    ``carry = init(eta0, eta_dot0)``; ``carry, (eta, eta_dot, F) = step(carry)`` advances one step and
+    returns the state and section forces at the *start* of the step.  The carry is
+    ``((eta, eta_dot, aero_state), status, diverged_step, step_index)``.
+    """
+
+    structure: AbstractStructure
+    model: AbstractForceModel
+    wind: AbstractWind
+    dt: float = eqx.field(static=True)
+    divergence_limit: tuple = eqx.field(static=True)
+
+    def _parts(self):
+        structure, n_modes, n_nodes = self.structure, self.structure.n_modes, self.structure.n_nodes
+        dtype = structure.mode_shapes.dtype
+        # Precomputed first-order form: ẋ = A x + G F with x = (η, η̇), F the stacked section forces,
+        # and section kinematics (q, q̇) = P x.  Tiny matrices use fused multiply–sum, not dot calls.
+        A = structure.state_matrix()
+        Minv = jnp.linalg.inv(structure.mass_matrix())
+        phi = structure.mode_shapes.reshape(n_nodes * 3, n_modes)
+        G = Minv @ (phi * jnp.repeat(structure.weights, 3)[:, None]).T  # (modes, 3·nodes)
+        zeros3 = jnp.zeros((n_nodes, 3), dtype)
+
+        def kinematics(eta, eta_dot):
+            q = _matvec(phi, eta).reshape(n_nodes, 3)
+            qd = _matvec(phi, eta_dot).reshape(n_nodes, 3)
+            return Kinematics(q, qd, zeros3)
+
+        def sample(t):
+            return self.wind.evaluate(t).broadcast((n_nodes,))
+
+        def rhs(t, x):
+            eta, eta_dot, s = x
+            kin = kinematics(eta, eta_dot)
+            w = sample(t)
+            F = self.model.forces(s, kin, w)
+            xdot = _matvec(A, jnp.concatenate([eta, eta_dot]))
+            eta_ddot = xdot[n_modes:] + _matvec(G, F.reshape(-1))
+            return (eta_dot, eta_ddot, self.model.state_derivative(s, kin, w)), F
+
+        return dtype, phi, kinematics, sample, rhs
+
+    def init(self, eta0, eta_dot0):
+        dtype, _, kinematics, sample, _ = self._parts()
+        s0 = self.model.init(kinematics(eta0, eta_dot0), sample(jnp.asarray(0.0, dtype)))
+        return ((eta0, eta_dot0, s0), jnp.asarray(SUCCESS), jnp.asarray(-1), jnp.asarray(0))
+
+    def step(self, carry):
+        dtype, phi, kinematics, sample, rhs = self._parts()
+        n_nodes, dt = self.structure.n_nodes, self.dt
+        limit = jnp.array([self.divergence_limit[0], self.divergence_limit[0], self.divergence_limit[1]], dtype)
+        x, status, div_step, k = carry
+        t = (k * dt).astype(dtype)
+        new, F = _rk4(rhs, t, x, dt)
+        eta_n, eta_dot_n, s_n = new
+        s_n = self.model.update(s_n, kinematics(eta_n, eta_dot_n), sample(t + dt), dt)
+        new = (eta_n, eta_dot_n, s_n)
+        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(new)]))
+        q_new = _matvec(phi, jnp.where(finite, eta_n, 0.0))
+        within = jnp.all(jnp.abs(q_new.reshape(n_nodes, 3)) <= limit)
+        fresh = status == SUCCESS
+        new_status = jnp.where(fresh & ~finite, NONFINITE, jnp.where(fresh & ~within, DIVERGED, status))
+        bad = new_status != SUCCESS
+        x_next = jax.tree_util.tree_map(lambda a, b: jnp.where(bad, a, b), x, new)
+        div_step = jnp.where(fresh & bad, k, div_step)
+        return (x_next, new_status, div_step, k + 1), (x[0], x[1], F)
+
+
 @eqx.filter_jit
 def simulate(
     structure: AbstractStructure,
@@ -144,59 +215,14 @@ def simulate(
     _check_run(n_steps, save_every, dt)
     wind.check_covers(n_steps * dt)
     n_modes = structure.n_modes
-    n_nodes = structure.n_nodes
     dtype = structure.mode_shapes.dtype
     eta0 = jnp.zeros(n_modes, dtype) if eta0 is None else jnp.asarray(eta0, dtype)
     eta_dot0 = jnp.zeros(n_modes, dtype) if eta_dot0 is None else jnp.asarray(eta_dot0, dtype)
-    # Precomputed first-order form: ẋ = A x + G F with x = (η, η̇), F the stacked section forces, and
-    # section kinematics (q, q̇) = P x.  Tiny matrices use fused multiply–sum instead of dot calls.
-    A = structure.state_matrix()
-    Minv = jnp.linalg.inv(structure.mass_matrix())
-    phi = structure.mode_shapes.reshape(n_nodes * 3, n_modes)
-    G = Minv @ (phi * jnp.repeat(structure.weights, 3)[:, None]).T  # (modes, 3·nodes)
-    zeros3 = jnp.zeros((n_nodes, 3), dtype)
-    limit = jnp.array([divergence_limit[0], divergence_limit[0], divergence_limit[1]], dtype)
-
-    def kinematics(eta, eta_dot):
-        q = _matvec(phi, eta).reshape(n_nodes, 3)
-        qd = _matvec(phi, eta_dot).reshape(n_nodes, 3)
-        return Kinematics(q, qd, zeros3)
-
-    def sample(t):
-        return wind.evaluate(t).broadcast((n_nodes,))
-
-    def rhs(t, x):
-        eta, eta_dot, s = x
-        kin = kinematics(eta, eta_dot)
-        w = sample(t)
-        F = model.forces(s, kin, w)
-        xdot = _matvec(A, jnp.concatenate([eta, eta_dot]))
-        eta_ddot = xdot[n_modes:] + _matvec(G, F.reshape(-1))
-        return (eta_dot, eta_ddot, model.state_derivative(s, kin, w)), F
-
-    s0 = model.init(kinematics(eta0, eta_dot0), sample(jnp.asarray(0.0, dtype)))
-
-    def step(carry, _):
-        x, status, div_step, k = carry
-        t = (k * dt).astype(dtype)
-        new, F = _rk4(rhs, t, x, dt)
-        eta_n, eta_dot_n, s_n = new
-        s_n = model.update(s_n, kinematics(eta_n, eta_dot_n), sample(t + dt), dt)
-        new = (eta_n, eta_dot_n, s_n)
-        finite = jnp.all(
-            jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(new)])
-        )
-        q_new = _matvec(phi, jnp.where(finite, eta_n, 0.0))
-        within = jnp.all(jnp.abs(q_new.reshape(n_nodes, 3)) <= limit)
-        fresh = status == SUCCESS
-        new_status = jnp.where(fresh & ~finite, NONFINITE, jnp.where(fresh & ~within, DIVERGED, status))
-        bad = new_status != SUCCESS
-        x_next = jax.tree_util.tree_map(lambda a, b: jnp.where(bad, a, b), x, new)
-        div_step = jnp.where(fresh & bad, k, div_step)
-        return (x_next, new_status, div_step, k + 1), (x[0], x[1], F)
-
-    carry0 = ((eta0, eta_dot0, s0), jnp.asarray(SUCCESS), jnp.asarray(-1), jnp.asarray(0))
-    (xf, status, div_step, _), (eta, eta_dot, F) = _nested_scan(step, carry0, n_steps, save_every)
+    stepper = CoupledStep(structure, model, wind, float(dt), tuple(float(v) for v in divergence_limit))
+    carry0 = stepper.init(eta0, eta_dot0)
+    (xf, status, div_step, _), (eta, eta_dot, F) = _nested_scan(
+        lambda c, _: stepper.step(c), carry0, n_steps, save_every
+    )
     t = (jnp.arange(n_steps // save_every) * (save_every * dt)).astype(dtype)
     q = jnp.einsum("nkm,sm->snk", structure.mode_shapes, eta)
     return SimulationResult(t, eta, eta_dot, q, F, status, div_step, xf[0], xf[1], xf[2])

@@ -1,6 +1,5 @@
 """Every notebook in notebooks/ executes top to bottom (at reduced size: JAXAERO_FAST=1)."""
 
-import os
 import pathlib
 
 import nbclient

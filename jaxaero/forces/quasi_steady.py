@@ -31,7 +31,6 @@ kinematics adds to it (static deflection included when the structure is free).
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 

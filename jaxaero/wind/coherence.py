@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .._validate import check_nonnegative, check_positive, check_shape, is_concrete
+from .._validate import check_nonnegative, check_positive, check_shape
 from .spectra import C22_TABLE1
 
 __all__ = [
