@@ -211,7 +211,7 @@ def streaming_statistics(
         mom = _moments_merge(mom, blk)
     n_seg = n_blocks - 1
     psd = psd / n_seg
-    _, status, div_step, _ = carry
+    _, status, div_step, _, _ = carry
     count, mean, m2, mx, mn = mom
     std = jnp.sqrt(m2 / count)
     q = lambda a: a[:n_q].reshape(n_nodes, 3)  # noqa: E731

@@ -6,7 +6,11 @@ Coupled run (structure + force model + wind):
 
 integrated with the classical fourth-order Runge–Kutta scheme at a fixed step ``dt`` (all force-model
 evaluations inside the stages, internal aerodynamic states integrated together with the structure), then
-the model's discrete ``update`` (latches) once per step.  Forced-motion run: prescribed q(t) and wind →
+the model's discrete ``update`` (latches) once per step.  Models that read section accelerations
+(``kin.qddot``: ψ̇ of the D10 model, added-mass terms) receive at each stage the acceleration of the
+previous stage — an explicit partitioned treatment that is accurate and stable while the aerodynamic
+added mass is small next to the structural mass (always so for bridge decks, ρB²/m ~ 10⁻³; it would
+not be for added mass comparable to the structure's).  Forced-motion run: prescribed q(t) and wind →
 forces, with the internal aerodynamic states integrated the same way.
 
 Divergence (a section displacement beyond ``divergence_limit`` or a non-finite state) is reported as a
@@ -119,7 +123,7 @@ class CoupledStep(eqx.Module):
 
     ``carry = init(eta0, eta_dot0)``; ``carry, (eta, eta_dot, F) = step(carry)`` advances one step and
     returns the state and section forces at the *start* of the step.  The carry is
-    ``((eta, eta_dot, aero_state), status, diverged_step, step_index)``.
+    ``((eta, eta_dot, aero_state), status, diverged_step, step_index, eta_ddot)``.
     """
 
     structure: AbstractStructure
@@ -137,41 +141,54 @@ class CoupledStep(eqx.Module):
         Minv = jnp.linalg.inv(structure.mass_matrix())
         phi = structure.mode_shapes.reshape(n_nodes * 3, n_modes)
         G = Minv @ (phi * jnp.repeat(structure.weights, 3)[:, None]).T  # (modes, 3·nodes)
-        zeros3 = jnp.zeros((n_nodes, 3), dtype)
 
-        def kinematics(eta, eta_dot):
+        def kinematics(eta, eta_dot, eta_ddot):
             q = _matvec(phi, eta).reshape(n_nodes, 3)
             qd = _matvec(phi, eta_dot).reshape(n_nodes, 3)
-            return Kinematics(q, qd, zeros3)
+            qdd = _matvec(phi, eta_ddot).reshape(n_nodes, 3)
+            return Kinematics(q, qd, qdd)
 
         def sample(t):
             return self.wind.evaluate(t).broadcast((n_nodes,))
 
-        def rhs(t, x):
+        def rhs(t, x, acc):
+            """(ẋ, F, η̈) with the section accelerations handed to the model taken from ``acc``."""
             eta, eta_dot, s = x
-            kin = kinematics(eta, eta_dot)
+            kin = kinematics(eta, eta_dot, acc)
             w = sample(t)
             F = self.model.forces(s, kin, w)
             xdot = _matvec(A, jnp.concatenate([eta, eta_dot]))
             eta_ddot = xdot[n_modes:] + _matvec(G, F.reshape(-1))
-            return (eta_dot, eta_ddot, self.model.state_derivative(s, kin, w)), F
+            return (eta_dot, eta_ddot, self.model.state_derivative(s, kin, w)), F, eta_ddot
 
         return dtype, phi, kinematics, sample, rhs
 
     def init(self, eta0, eta_dot0):
-        dtype, _, kinematics, sample, _ = self._parts()
-        s0 = self.model.init(kinematics(eta0, eta_dot0), sample(jnp.asarray(0.0, dtype)))
-        return ((eta0, eta_dot0, s0), jnp.asarray(SUCCESS), jnp.asarray(-1), jnp.asarray(0))
+        dtype, _, kinematics, sample, rhs = self._parts()
+        t0 = jnp.asarray(0.0, dtype)
+        acc = jnp.zeros_like(eta0)
+        s0 = self.model.init(kinematics(eta0, eta_dot0, acc), sample(t0))
+        for _ in range(2):  # fixed-point estimate of the initial acceleration (exact for q̈-free models)
+            acc = rhs(t0, (eta0, eta_dot0, s0), acc)[2]
+        return ((eta0, eta_dot0, s0), jnp.asarray(SUCCESS), jnp.asarray(-1), jnp.asarray(0), acc)
 
     def step(self, carry):
         dtype, phi, kinematics, sample, rhs = self._parts()
         n_nodes, dt = self.structure.n_nodes, self.dt
         limit = jnp.array([self.divergence_limit[0], self.divergence_limit[0], self.divergence_limit[1]], dtype)
-        x, status, div_step, k = carry
+        x, status, div_step, k, acc = carry
         t = (k * dt).astype(dtype)
-        new, F = _rk4(rhs, t, x, dt)
+        # Classical RK4; a model that reads section accelerations gets, at each stage, the modal
+        # acceleration of the previous stage (explicit, one-stage lag; exact for q̈-free models).
+        k1, F, a1 = rhs(t, x, acc)
+        k2, _, a2 = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k1), a1)
+        k3, _, a3 = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k2), a2)
+        k4, _, a4 = rhs(t + dt, _tree_axpy(x, dt, k3), a3)
+        new = jax.tree_util.tree_map(
+            lambda xi, a, b, c, d: xi + dt / 6 * (a + 2 * b + 2 * c + d), x, k1, k2, k3, k4
+        )
         eta_n, eta_dot_n, s_n = new
-        s_n = self.model.update(s_n, kinematics(eta_n, eta_dot_n), sample(t + dt), dt)
+        s_n = self.model.update(s_n, kinematics(eta_n, eta_dot_n, a4), sample(t + dt), dt)
         new = (eta_n, eta_dot_n, s_n)
         finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(new)]))
         q_new = _matvec(phi, jnp.where(finite, eta_n, 0.0))
@@ -181,7 +198,8 @@ class CoupledStep(eqx.Module):
         bad = new_status != SUCCESS
         x_next = jax.tree_util.tree_map(lambda a, b: jnp.where(bad, a, b), x, new)
         div_step = jnp.where(fresh & bad, k, div_step)
-        return (x_next, new_status, div_step, k + 1), (x[0], x[1], F)
+        acc_next = jnp.where(bad, acc, a4)
+        return (x_next, new_status, div_step, k + 1, acc_next), (x[0], x[1], F)
 
 
 @eqx.filter_jit
@@ -220,7 +238,7 @@ def simulate(
     eta_dot0 = jnp.zeros(n_modes, dtype) if eta_dot0 is None else jnp.asarray(eta_dot0, dtype)
     stepper = CoupledStep(structure, model, wind, float(dt), tuple(float(v) for v in divergence_limit))
     carry0 = stepper.init(eta0, eta_dot0)
-    (xf, status, div_step, _), (eta, eta_dot, F) = _nested_scan(
+    (xf, status, div_step, _, _), (eta, eta_dot, F) = _nested_scan(
         lambda c, _: stepper.step(c), carry0, n_steps, save_every
     )
     t = (jnp.arange(n_steps // save_every) * (save_every * dt)).astype(dtype)

@@ -157,3 +157,23 @@ def test_forced_motion_quasi_steady_moment_follows_theta():
     res = simulate_forced(model, motion, SteadyWind(U), dt=0.01, n_steps=400)
     expected = 0.5 * RHO * U**2 * B**2 * COEFFS(res.q[:, 2])[:, 2]
     np.testing.assert_allclose(res.forces[:, 2], expected, rtol=1e-12)
+
+
+class _AddedMass(NoAerodynamicForces):
+    """Test model: a pure inertial force −m_a q̈ per DOF (fluid added mass), which needs accelerations."""
+
+    m_a: tuple = (0.0, 0.0, 0.0)
+
+    def forces(self, state, kin, wind):
+        return -jnp.asarray(self.m_a) * kin.qddot
+
+
+def test_models_reading_accelerations_see_the_coupled_acceleration():
+    # Added mass m_a = 5 % of each DOF's mass lowers every frequency to f/√1.05 (theory); the simulator
+    # hands models the (stage-lagged) section accelerations, so the identified frequencies must match.
+    dt = 0.005
+    model = _AddedMass(m_a=(0.05 * 68.0, 0.05 * 68.0, 0.05 * 8.3))
+    res = simulate(STRUCT, model, SteadyWind(0.0), dt=dt, n_steps=2000, eta0=jnp.array([0.01, 0.02, 0.01]))
+    s = identified_eigenvalues(res, dt)
+    f = np.sort(np.abs(s[np.imag(s) > 0])) / (2 * np.pi)
+    np.testing.assert_allclose(f, np.array([0.74, 0.99, 1.09]) / np.sqrt(1.05), rtol=1e-4)

@@ -38,8 +38,9 @@ Rates of the wind: a plain :class:`~jaxaero.forces.base.WindSample` carries no t
 model reads ``udot``/``wdot`` from a :class:`WindSampleWithRates`, which :class:`WithRates` produces from
 any wind by differentiating it in time (forward-mode AD, exact).  A plain sample is taken to have
 u̇ = ẇ = 0 (steady wind).  Accelerations come from ``kin.qddot``: exact in ``simulate_forced`` (the
-motion's analytic q̈); the coupled ``simulate`` currently passes q̈ = 0, so there the b*θ̈/U and −z̈/U
-parts of ψ̇ (an added-inertia-like term) are dropped.
+motion's analytic q̈); in the coupled ``simulate`` the section accelerations of the previous Runge–Kutta
+stage (an explicit one-stage lag, accurate because the aerodynamic added inertia is tiny next to the
+deck's mass).
 
 Small-amplitude torsional motion θ = A sin ωt about ψ_ref (element off) gives the Zasso torsional
 derivatives (M = ½ρU²B²(−a2* Bθ̇/U + a3* θ), K = Bω/U, see :func:`torsional_derivatives`):
