@@ -1,6 +1,8 @@
 """The ``jaxaero`` command line.
 
     jaxaero cases [--json]
+    jaxaero flutter [CASE] [--method pk|state-space|rfa|mbm|cmbm|selberg] [--sensitivities] [--json] [--plot F]
+    jaxaero buffet CASE --samples N --speeds U1 U2 … [--json]
     jaxaero simulate CASE [--model QS] [--U 40] [--duration S] [--dt S] [--save-every N]
                           [--node 0]
                           [--out result.csv] [--plot result.png] [--json]
@@ -9,8 +11,9 @@
 :mod:`jaxaero.io`).  ``simulate`` runs a coupled time-domain simulation, optionally writes the result CSV
 (columns ``t, eta_1 … eta_n, y, z, theta, D, L, M`` of node 0, or ``--node``) and a figure, and prints a short summary
 (or one JSON object with ``--json``).  Input errors print a message to stderr and exit with code 2;
-a run stopped by a run-time check (e.g. an angle of attack outside a table with
-``extrapolation = "error"``) exits with code 1.
+a run that did not complete (status diverged, non-finite, or model input out of range — e.g. an angle
+of attack outside a table with ``extrapolation = "error"``) still writes its outputs up to that point
+and exits with code 1.
 
 The command runs in float64 (``jax_enable_x64`` is enabled in :func:`main`, never at import).
 
@@ -152,6 +155,9 @@ def _cmd_simulate(args) -> int:
             print(f"wrote {args.out}")
         if args.plot:
             print(f"wrote {args.plot}")
+    if summary["status_code"] != 0:
+        print(f"jaxaero simulate: run stopped early: {summary['status']}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -167,13 +173,27 @@ def _runtime_message(lines):
 
 
 # ---------------------------------------------------------------------------------------------
-# Subcommand registry: the lead registers `flutter` (and later commands) here.
+# Subcommand registry (each feature module owns its parser: flutter_cli, buffet_cli)
 # ---------------------------------------------------------------------------------------------
+
+
+def _register_flutter(sub):
+    from . import flutter_cli
+
+    flutter_cli.add_subparser(sub)
+
+
+def _register_buffet(sub):
+    from . import buffet_cli
+
+    buffet_cli.add_subparser(sub)
+
 
 SUBCOMMANDS = [
     _register_cases,
     _register_simulate,
-    # _register_flutter,   <- flutter subcommand goes here
+    _register_flutter,
+    _register_buffet,
 ]
 
 

@@ -34,7 +34,13 @@ from .wind.deterministic import AbstractWind
 SUCCESS = 0
 DIVERGED = 1  # a displacement exceeded the divergence limit
 NONFINITE = 2  # the integrator produced a non-finite state
-STATUS_MESSAGES = {SUCCESS: "success", DIVERGED: "diverged (limit exceeded)", NONFINITE: "non-finite state"}
+OUT_OF_RANGE = 3  # the force model's inputs left its domain (e.g. angle of attack beyond a table)
+STATUS_MESSAGES = {
+    SUCCESS: "success",
+    DIVERGED: "diverged (limit exceeded)",
+    NONFINITE: "non-finite state",
+    OUT_OF_RANGE: "model input out of range (e.g. angle of attack beyond the coefficient table)",
+}
 
 
 class SimulationResult(eqx.Module):
@@ -42,7 +48,7 @@ class SimulationResult(eqx.Module):
 
     Fields: ``t`` (n_save,) s; ``eta``/``eta_dot`` (n_save, n_modes) generalised coordinates and
     velocities; ``q`` (n_save, n_nodes, 3) section displacements (y, z, θ); ``forces`` (n_save, n_nodes, 3)
-    section forces (D, L, M) per unit length; ``status`` (SUCCESS, DIVERGED or NONFINITE);
+    section forces (D, L, M) per unit length; ``status`` (SUCCESS, DIVERGED, NONFINITE or OUT_OF_RANGE);
     ``diverged_step`` step index at which the run diverged (−1 if it did not); ``final_eta``,
     ``final_eta_dot``, ``final_state`` the state after the last step.
     """
@@ -181,6 +187,7 @@ class CoupledStep(eqx.Module):
         # Classical RK4; a model that reads section accelerations gets, at each stage, the modal
         # acceleration of the previous stage (explicit, one-stage lag; exact for q̈-free models).
         k1, F, a1 = rhs(t, x, acc)
+        in_domain = self.model.valid(x[2], kinematics(x[0], x[1], acc), sample(t))
         k2, _, a2 = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k1), a1)
         k3, _, a3 = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k2), a2)
         k4, _, a4 = rhs(t + dt, _tree_axpy(x, dt, k3), a3)
@@ -194,7 +201,11 @@ class CoupledStep(eqx.Module):
         q_new = _matvec(phi, jnp.where(finite, eta_n, 0.0))
         within = jnp.all(jnp.abs(q_new.reshape(n_nodes, 3)) <= limit)
         fresh = status == SUCCESS
-        new_status = jnp.where(fresh & ~finite, NONFINITE, jnp.where(fresh & ~within, DIVERGED, status))
+        new_status = jnp.where(
+            fresh & ~in_domain,
+            OUT_OF_RANGE,
+            jnp.where(fresh & ~finite, NONFINITE, jnp.where(fresh & ~within, DIVERGED, status)),
+        )
         bad = new_status != SUCCESS
         x_next = jax.tree_util.tree_map(lambda a, b: jnp.where(bad, a, b), x, new)
         div_step = jnp.where(fresh & bad, k, div_step)

@@ -371,8 +371,11 @@ def test_static_from_degrees_and_policies():
     np.testing.assert_allclose(tab.alpha, ALPHA, rtol=1e-15)
     with pytest.raises(ValueError, match=r"alpha = 0\.2 is outside"):
         tab(0.2)  # 11.5 deg
-    with pytest.raises(Exception, match="outside the tabulated range"):
-        jax.block_until_ready(jax.jit(lambda a: tab(a))(jnp.array([0.0, 0.2])))
+    # traced queries (inside jit/scan) are clamped and flagged by in_range (the simulators report the
+    # flag as a per-sample status instead of raising inside a batch)
+    traced = jax.jit(lambda a: (tab(a), tab.in_range(a)))(jnp.array([0.0, 0.2]))
+    np.testing.assert_allclose(traced[0][1], tab(ALPHA[-1]), rtol=1e-14)
+    assert traced[1].tolist() == [True, False]
     lin = TabulatedStaticCoefficients(ALPHA, vals, extrapolation="linear")
     a_end = ALPHA[-1]
     np.testing.assert_allclose(lin(a_end + 0.05), vals[-1] + 0.05 * lin.derivative(a_end),

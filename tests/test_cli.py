@@ -81,9 +81,10 @@ def test_runtime_table_range_error_exits_1(tmp_path, capsys):
         'file = "s.csv"\n[wind]\nU = 5.0\n[simulation]\ndt = 0.01\nduration = 0.1\n'
         "initial_eta = [0.0, 0.0349]\n"
     )
+    # the run stops with the per-sample status OUT_OF_RANGE (not an exception) and exit code 1
     assert main(["simulate", str(tmp_path / "c.toml")]) == 1
-    err = capsys.readouterr().err
-    assert "outside the tabulated range" in err
+    captured = capsys.readouterr()
+    assert "model input out of range" in captured.out and "run stopped early" in captured.err
 
 
 def test_plot_written(tmp_path, capsys):

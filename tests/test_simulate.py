@@ -177,3 +177,20 @@ def test_models_reading_accelerations_see_the_coupled_acceleration():
     s = identified_eigenvalues(res, dt)
     f = np.sort(np.abs(s[np.imag(s) > 0])) / (2 * np.pi)
     np.testing.assert_allclose(f, np.array([0.74, 0.99, 1.09]) / np.sqrt(1.05), rtol=1e-4)
+
+
+def test_angle_beyond_table_is_a_per_sample_status_in_a_batch():
+    # A table over ±5°: a 2° gust stays inside, a 12° gust leaves it.  Inside vmap the second member
+    # must end with OUT_OF_RANGE (frozen, finite) while the first is untouched (equal to a lone run).
+    from jaxaero.aero.static import TabulatedStaticCoefficients
+    from jaxaero.simulate import OUT_OF_RANGE
+
+    a = np.linspace(-5.0, 5.0, 11)
+    table = TabulatedStaticCoefficients.from_degrees(a, 0.9 + 0 * a, 0.07 * a, 0.017 * a)
+    model = QuasiSteady(table, B, RHO)
+    run = lambda ang: simulate(STRUCT, model, HarmonicWind.vertical_gust(5.0, ang, 0.9),  # noqa: E731
+                               dt=0.01, n_steps=300)
+    batch = jax.vmap(run)(jnp.array([2.0, 12.0]))
+    assert [int(s) for s in batch.status] == [SUCCESS, OUT_OF_RANGE]
+    assert np.all(np.isfinite(np.asarray(batch.q)))
+    np.testing.assert_allclose(batch.q[0], run(2.0).q, rtol=1e-12, atol=1e-15)

@@ -56,6 +56,11 @@ class AbstractStaticCoefficients(eqx.Module):
     def derivative(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
         """``d(C_D, C_L, C_M)/dalpha`` per radian; returns ``alpha.shape + (3,)``."""
 
+    def in_range(self, alpha: ArrayLike) -> Array:
+        """Whether ``alpha`` lies where the curve is defined (boolean, ``alpha.shape``).  Analytic curves
+        are defined everywhere; tables only on their grid unless extrapolation was allowed."""
+        return jnp.ones(jnp.shape(alpha), dtype=bool)
+
 
 class TabulatedStaticCoefficients(AbstractStaticCoefficients):
     """Measured static coefficients interpolated by a C^2 cubic spline in ``alpha`` (rad).
@@ -64,7 +69,7 @@ class TabulatedStaticCoefficients(AbstractStaticCoefficients):
         alpha: (n,) strictly increasing angles of attack [rad], n >= 2.
         values: (n, 3) tabulated ``(C_D, C_L, C_M)``.
         extrapolation: out-of-range policy, one of ``"error"`` (default; ``ValueError`` for
-            concrete alpha outside ``[alpha[0], alpha[-1]]``, ``eqx.error_if`` when traced),
+            concrete alpha outside ``[alpha[0], alpha[-1]]``; traced: clamped and flagged, see below),
             ``"clamp"`` (hold the end values, zero slope) or ``"linear"`` (continue with the end
             slope).
         bc_type: spline end condition, ``"not-a-knot"`` (default; reproduces cubics exactly, as
@@ -72,6 +77,11 @@ class TabulatedStaticCoefficients(AbstractStaticCoefficients):
 
     The spline slopes are solved (tridiagonal, O(n)) at each call from ``alpha`` and ``values``, so
     the result is differentiable with respect to the query angle *and* the table (fitting).
+
+    Out of range inside the simulators: with ``extrapolation="error"`` a *traced* query (inside
+    ``jit``/``scan``) is evaluated clamped and flagged by :meth:`in_range`; the simulators turn the
+    flag into the per-sample status ``OUT_OF_RANGE`` (and freeze that sample) instead of raising, so
+    one member leaving the table never poisons a batch.  Concrete queries raise ``ValueError``.
     """
 
     alpha: Float[Array, " n"]
@@ -125,13 +135,18 @@ class TabulatedStaticCoefficients(AbstractStaticCoefficients):
             raise ValueError(f"cd, cl, cm must be 1-D of equal length; got shapes {shapes}.")
         return cls(alpha, jnp.stack(cols, axis=-1), extrapolation=extrapolation, bc_type=bc_type)
 
+    def _policy(self, alpha) -> str:
+        if self.extrapolation == "error" and concrete_or_none(alpha) is None:
+            return "clamp"  # traced: flagged through in_range, reported as a status by the simulators
+        return self.extrapolation
+
     def __call__(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
         return cubic_spline_eval(
             self.alpha,
             self.values,
             alpha,
             bc_type=self.bc_type,
-            extrapolation=self.extrapolation,
+            extrapolation=self._policy(alpha),
             name="alpha",
         )
 
@@ -141,10 +156,16 @@ class TabulatedStaticCoefficients(AbstractStaticCoefficients):
             self.values,
             alpha,
             bc_type=self.bc_type,
-            extrapolation=self.extrapolation,
+            extrapolation=self._policy(alpha),
             derivative=1,
             name="alpha",
         )
+
+    def in_range(self, alpha: ArrayLike) -> Array:
+        alpha = jnp.asarray(alpha)
+        if self.extrapolation != "error":
+            return jnp.ones(alpha.shape, dtype=bool)
+        return (alpha >= self.alpha[0]) & (alpha <= self.alpha[-1])
 
 
 class PolynomialStaticCoefficients(AbstractStaticCoefficients):

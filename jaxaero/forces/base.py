@@ -9,6 +9,7 @@ aerodynamic states (lag states, filters, latches):
 * ``state_derivative(state, kin, wind)``       d(state)/dt of the continuous internal states
 * ``update(state, kin, wind, dt) -> state``    discrete update once per time step (latches); identity
                                                by default
+* ``valid(state, kin, wind) -> bool``          inputs inside the model's domain (default True)
 * ``step(state, kin, wind, dt) -> (state, F)``  one forced-motion step with frozen inputs (convenience)
 
 ``forces`` and ``state_derivative`` are what the simulator's integrator calls at every Runge–Kutta stage;
@@ -77,6 +78,11 @@ class AbstractForceModel(eqx.Module):
     def update(self, state: State, kin: Kinematics, wind: WindSample, dt) -> State:
         """Discrete once-per-step update (e.g. switching latches).  Identity by default."""
         return state
+
+    def valid(self, state: State, kin: Kinematics, wind: WindSample) -> Array:
+        """Whether the inputs lie inside the model's domain (e.g. angles of attack within a coefficient
+        table).  The simulators turn ``False`` into the per-sample status ``OUT_OF_RANGE``."""
+        return jnp.asarray(True)
 
     def step(self, state: State, kin: Kinematics, wind: WindSample, dt) -> tuple[State, Array]:
         """Advance internal states by ``dt`` with kinematics and wind frozen over the step (RK4 on the

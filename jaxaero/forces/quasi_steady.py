@@ -88,11 +88,18 @@ class _QuasiSteadyFamily(AbstractForceModel):
             theta = kin.q[..., 2]
         return U_r, W, theta
 
-    def _nonlinear(self, kin: Kinematics, wind: WindSample, moving: bool):
+    def _effective_angles(self, kin: Kinematics, wind: WindSample, moving: bool):
+        """(U_r (..., 1), W_r (..., 3), α_e (..., 3)) per force component j = D, L, M (K17 eq. 4)."""
         U_r, W, theta = self._relative_wind(kin, wind, moving)
         U_r3 = U_r[..., None]
-        beta = jnp.arctan2(W, U_r3)  # (..., 3), one per force component
-        alpha_e = self.alpha0 + theta[..., None] + beta
+        beta = jnp.arctan2(W, U_r3)
+        return U_r3, W, self.alpha0 + theta[..., None] + beta
+
+    def _valid(self, kin: Kinematics, wind: WindSample, moving: bool):
+        return jnp.all(self.coefficients.in_range(self._effective_angles(kin, wind, moving)[2]))
+
+    def _nonlinear(self, kin: Kinematics, wind: WindSample, moving: bool):
+        U_r3, W, alpha_e = self._effective_angles(kin, wind, moving)
         UT2 = U_r3**2 + W**2
         C = self.coefficients(alpha_e)  # (..., 3 angles, 3 coefficients)
         cD, cL, cM = C[..., 0, 0], C[..., 1, 1], C[..., 2, 2]
@@ -140,6 +147,9 @@ class Steady(_QuasiSteadyFamily):
     def forces(self, state, kin, wind):
         return self._nonlinear(kin, wind, moving=False)
 
+    def valid(self, state, kin, wind):
+        return self._valid(kin, wind, moving=False)
+
 
 class LinearSteady(_QuasiSteadyFamily):
     """LST: linearised steady forces (K17 eq. 6 without motion terms)."""
@@ -154,6 +164,9 @@ class QuasiSteady(_QuasiSteadyFamily):
 
     def forces(self, state, kin, wind):
         return self._nonlinear(kin, wind, moving=True)
+
+    def valid(self, state, kin, wind):
+        return self._valid(kin, wind, moving=True)
 
 
 class LinearQuasiSteady(_QuasiSteadyFamily):

@@ -1,0 +1,213 @@
+"""``jaxaero flutter [CASE] [--u-max U] [--method …] [--sensitivities] [--json] [--plot FILE]``.
+
+Flutter speed of a case (default: the embedded IABSE 1.1a flat plate).  Methods:
+
+* ``pk`` (default when the case has flutter derivatives): p-k sweep + flutter-determinant Newton root
+  (:class:`jaxaero.flutter.DerivativeSystem`);
+* ``state-space``: eigen analysis of the case's quasi-steady force model (LQS …) linearised;
+* ``rfa``: state space with a rational (Roger) approximation — available for flat-plate cases
+  (R.T. Jones' two-lag approximation of Theodorsen);
+* ``mbm`` / ``cmbm``: mode-by-mode / complex mode-by-mode (K17 §2.4) on the flutter derivatives;
+* ``selberg``: Selberg's formula (2-DOF z, θ section models).
+
+``--sensitivities`` adds dU_cr/dp for the case's structural arrays, B and ρ (implicit function theorem,
+``pk``/``state-space``/``rfa`` only).  ``--json`` prints ``U_cr, f_cr, K_cr, status, method,
+sensitivities, …`` as JSON.  ``--plot FILE`` writes the V–f and V–ζ diagrams.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+METHODS = ("pk", "state-space", "rfa", "mbm", "cmbm", "selberg")
+
+
+def add_subparser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("flutter", help="flutter speed U_cr (and sensitivities) of a case",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("case", nargs="?", default="iabse-1.1a", help="case name or TOML file (default iabse-1.1a)")
+    p.add_argument("--u-max", type=float, default=150.0, help="largest wind speed searched, m/s (default 150)")
+    p.add_argument("--method", choices=METHODS, default=None, help="flutter method (default: pk if the case "
+                   "has flutter derivatives, else state-space)")
+    p.add_argument("--n-sweep", type=int, default=40, help="speeds in the seeding sweep (default 40)")
+    p.add_argument("--sensitivities", action="store_true", help="also print dU_cr/dp")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--plot", metavar="FILE", default=None, help="write V-f and V-zeta diagrams to FILE")
+    p.set_defaults(func=run)
+    return p
+
+
+def _system(case, method):
+    from . import flutter as fl
+
+    if method == "pk" or method in ("mbm", "cmbm"):
+        if case.flutter_derivatives is None:
+            raise ValueError(f"case {case.name!r} has no flutter derivatives: use --method state-space")
+        return fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)
+    if method == "state-space":
+        return fl.QuasiSteadySystem(case.structure, case.force_model())
+    if method == "rfa":
+        from .aero.derivatives import FlatPlateDerivatives
+        from .aero.rational import flat_plate_jones
+
+        if not isinstance(case.flutter_derivatives, FlatPlateDerivatives):
+            raise ValueError("--method rfa needs a flat-plate case (R.T. Jones approximation of Theodorsen)")
+        return fl.RationalSystem(case.structure, flat_plate_jones(), case.B, case.rho)
+    raise ValueError(method)
+
+
+def _sensitivities(system, u_max, n_sweep):
+    import equinox as eqx
+    import numpy as np
+
+    from . import flutter as fl
+
+    def ucr(s):
+        return fl.flutter_speed(s, u_max, n_sweep=n_sweep).U_cr
+
+    g = eqx.filter_grad(ucr)(system)
+    out = {}
+    st = g.structure
+    for name in ("modal_mass", "frequency_hz", "damping_ratio", "mass", "damping", "stiffness"):
+        if hasattr(st, name):
+            arr = np.asarray(getattr(st, name))
+            for idx in np.ndindex(arr.shape):
+                out[f"structure.{name}[{','.join(map(str, idx))}]"] = float(arr[idx])
+    for name in ("B", "rho"):
+        if hasattr(g, name):
+            out[name] = float(np.asarray(getattr(g, name)))
+    if isinstance(system, fl.QuasiSteadySystem):
+        coeff = g.model.coefficients
+        if hasattr(coeff, "slopes"):
+            for i, lab in enumerate(("C_D'", "C_L'", "C_M'")):
+                out[f"slope {lab}"] = float(np.asarray(coeff.slopes)[i])
+    return out
+
+
+def _plot(system, u_max, n_sweep, path, result):
+    import jax.numpy as jnp
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from . import flutter as fl
+
+    Us = jnp.linspace(u_max / n_sweep, u_max, max(n_sweep, 60))
+    if isinstance(system, fl.DerivativeSystem):
+        sw = fl.pk_sweep(system, Us)
+        sel = np.ones(sw.eigenvalues.shape[1], bool)
+    else:
+        sw = fl.eigen_sweep(system, Us)
+        sel = np.asarray(jnp.imag(sw.eigenvalues).min(axis=0) > 0)
+    U = np.asarray(sw.U)
+    f = np.asarray(sw.frequency_hz)[:, sel]
+    z = np.asarray(sw.damping_ratio)[:, sel]
+    fig, ax = plt.subplots(2, 1, sharex=True, figsize=(6, 6))
+    ax[0].plot(U, f)
+    ax[0].set_ylabel("frequency (Hz)")
+    ax[1].plot(U, z)
+    ax[1].axhline(0, color="k", lw=0.5)
+    ax[1].set_ylabel("damping ratio (-)")
+    ax[1].set_xlabel("U (m/s)")
+    if result is not None and math.isfinite(result):
+        for a in ax:
+            a.axvline(result, color="r", ls="--", lw=0.8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def run(args) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    from . import flutter as fl
+    from .io import load_case
+
+    try:
+        case = load_case(args.case)
+    except (ValueError, OSError) as e:
+        print(f"jaxaero flutter: {e}", file=sys.stderr)
+        return 2
+    method = args.method or ("pk" if case.flutter_derivatives is not None else "state-space")
+    out = {"case": case.name, "method": method, "U_max": args.u_max, "sensitivities": None}
+    try:
+        if method == "selberg":
+            st = case.structure
+            m = np.asarray(st.mass_matrix())
+            f = np.asarray(st.natural_frequencies_hz())
+            if m.shape != (2, 2):
+                raise ValueError("--method selberg needs a 2-DOF (z, theta) section")
+            U = float(fl.selberg(case.B, float(m[0, 0]), float(m[1, 1]), float(f[0]), float(f[1]), case.rho))
+            out.update(U_cr=U, f_cr=None, K_cr=None, status="estimate", U_divergence=None, mode=None)
+            system = None
+        else:
+            system = _system(case, method)
+            if method in ("mbm", "cmbm"):
+                fn = fl.mbm_flutter if method == "mbm" else fl.cmbm_flutter
+                U, b, sw = fn(system, args.u_max)
+                U = float(U)
+                k = int(np.argmin(np.abs(np.asarray(sw.U) - U))) if math.isfinite(U) else 0
+                fcr = float(np.asarray(sw.frequency_hz)[k, int(b)]) if math.isfinite(U) else float("nan")
+                out.update(U_cr=U, f_cr=fcr, K_cr=case.B * 2 * math.pi * fcr / U if math.isfinite(U) else None,
+                           status="flutter" if math.isfinite(U) else fl.STATUS_MESSAGES[fl.NO_INSTABILITY],
+                           U_divergence=None, mode=None)
+            else:
+                r = fl.flutter_speed(system, args.u_max, n_sweep=args.n_sweep)
+                status = int(r.status)
+                mode = np.asarray(r.mode)
+                out.update(
+                    U_cr=float(r.U_cr), f_cr=float(r.f_cr), K_cr=float(r.K_cr),
+                    status=fl.STATUS_MESSAGES[status], status_code=status,
+                    U_divergence=float(r.U_divergence), branch=int(r.branch),
+                    mode=[[float(v.real), float(v.imag)] for v in mode] if np.all(np.isfinite(mode)) else None,
+                )
+                if args.sensitivities:
+                    out["sensitivities"] = _sensitivities(system, args.u_max, args.n_sweep)
+    except ValueError as e:
+        print(f"jaxaero flutter: {e}", file=sys.stderr)
+        return 2
+    if args.plot and system is not None:
+        _plot(system, args.u_max, args.n_sweep, args.plot, out["U_cr"])
+    clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
+    if args.json:
+        print(json.dumps(clean, indent=2))
+    else:
+        print(f"case {case.name}: method {method}")
+        if clean["U_cr"] is None:
+            print(f"  status: {out['status']}  (searched up to U_max = {args.u_max:g} m/s)")
+        else:
+            print(f"  U_cr = {out['U_cr']:.4f} m/s   status: {out['status']}")
+            if clean.get("f_cr") is not None:
+                print(f"  f_cr = {out['f_cr']:.5f} Hz   K_cr = {out['K_cr']:.5f}")
+        if clean.get("U_divergence") is not None:
+            print(f"  static divergence at U = {out['U_divergence']:.4f} m/s")
+        if clean.get("mode"):
+            print("  flutter mode (modal coordinates): "
+                  + ", ".join(f"{a:+.4f}{b:+.4f}i" for a, b in clean["mode"]))
+        if out["sensitivities"]:
+            print("  sensitivities dU_cr/dp:")
+            for k, v in out["sensitivities"].items():
+                print(f"    {k:32s} {v:+.6e}")
+        if args.plot and system is not None:
+            print(f"  wrote {args.plot}")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="jaxaero")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_subparser(sub)
+    args = parser.parse_args(["flutter", *(argv if argv is not None else sys.argv[1:])])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
