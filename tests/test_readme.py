@@ -1,0 +1,42 @@
+"""The README tells the truth: its Python example runs, and .ci/run runs its two set-up commands."""
+
+import pathlib
+import re
+
+import jax
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+README = (ROOT / "README.md").read_text()
+
+
+def _blocks(lang):
+    return re.findall(rf"```{lang}\n(.*?)```", README, flags=re.S)
+
+
+def test_ci_runs_the_readme_commands():
+    install, test = _blocks("bash")[:2]
+    ci = (ROOT / ".ci" / "run").read_text()
+    for cmd in (install.strip(), test.strip()):
+        assert cmd in ci.splitlines(), f"README command {cmd!r} is not run by .ci/run"
+
+
+def test_python_example_runs_and_agrees_with_finite_differences():
+    scope = {}
+    exec(compile(_blocks("python")[0], "README.md", "exec"), scope)  # noqa: S102
+    res = scope["res"]
+    # IABSE 1.1a published value 77.45 m/s (REFERENCE_CASES.md): within 1 %
+    assert abs(float(res.U_cr) - 77.45) < 0.01 * 77.45
+    assert jax.config.jax_enable_x64
+    # the sensitivity w.r.t. the torsional frequency by central finite differences
+    import equinox as eqx
+
+    from jaxaero.flutter import flutter_speed
+
+    system, dU = scope["system"], scope["dU"]
+    h = 1e-6
+    f = system.structure.frequency_hz
+    up = eqx.tree_at(lambda s: s.structure.frequency_hz, system, f.at[1].add(h))
+    dn = eqx.tree_at(lambda s: s.structure.frequency_hz, system, f.at[1].add(-h))
+    fd = (flutter_speed(up, 150.0).U_cr - flutter_speed(dn, 150.0).U_cr) / (2 * h)
+    np.testing.assert_allclose(dU.structure.frequency_hz[1], fd, rtol=1e-5)
