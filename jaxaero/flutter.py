@@ -50,6 +50,8 @@ analysis and the root (tests, CLI and notebooks enable x64; this module does not
 
 from __future__ import annotations
 
+import abc
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -229,19 +231,22 @@ class AbstractFlutterSystem(eqx.Module):
         k = jnp.diag(self.structure.stiffness_matrix())
         return jnp.mean(jnp.sqrt(jnp.abs(k / m)))
 
+    @abc.abstractmethod
     def chord(self):
-        raise NotImplementedError
+        """Deck chord B (m) of the system's aerodynamics."""
 
 
 class AbstractStateSpaceSystem(AbstractFlutterSystem):
     """A frequency-independent system ẋ = A(U) x; its first ``2 n_modes`` states are (η, η̇)."""
 
+    @abc.abstractmethod
     def state_matrix(self, U) -> Array:
-        raise NotImplementedError
+        """System matrix A(U) of ẋ = A x (structure plus aerodynamic states)."""
 
     @property
+    @abc.abstractmethod
     def n_states(self) -> int:
-        raise NotImplementedError
+        """Number of states (2 n_modes plus aerodynamic lag states)."""
 
     def impedance(self, U, omega):
         """E(U, ω) = A(U) − iωI, scaled by 1/ω_ref."""

@@ -88,7 +88,6 @@ def test_runtime_table_range_error_exits_1(tmp_path, capsys):
 
 
 def test_plot_written(tmp_path, capsys):
-    pytest.importorskip("matplotlib")
     png = tmp_path / "x.png"
     assert main(["simulate", "iabse-1.1a", "--duration", "10", "--plot", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

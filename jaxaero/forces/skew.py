@@ -51,6 +51,8 @@ All angles in radians (``beta_rad``, ``theta_rad``); the models validate at cons
 
 from __future__ import annotations
 
+import abc
+
 import math
 
 import equinox as eqx
@@ -160,9 +162,9 @@ class AbstractSkewForceModel(AbstractForceModel):
         by, bz = _rot_x(U[..., 1], U[..., 2], rot)
         return jnp.stack([U[..., 0], by, bz], axis=-1), rot
 
+    @abc.abstractmethod
     def _section_loads(self, Ub) -> Float[Array, "... 6"]:
         """Loads (..., 6) in the section axes from the section-axes relative wind (..., 3)."""
-        raise NotImplementedError
 
     def _nonlinear_loads(self, kin: Kinematics, wind: WindSample):
         Ub, rot = self._body_wind(kin, wind)
