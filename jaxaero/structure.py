@@ -127,7 +127,7 @@ class ModalStructure(AbstractStructure):
         modal_mass: generalised mass of each mode (kg, or kg·m² for a pure rotation with unit θ shape;
             per unit length when the section's strip length is 1 m).
         frequency_hz: natural frequencies in still air (Hz).
-        damping_ratio: structural damping ratios (–), in [0, 1).
+        damping_ratio: structural damping ratios (–), in [0, 1); a scalar applies to every mode.
         mode_shapes: (n_nodes, 3, n_modes) mode shapes (y, z, θ) at nodes.
         weights: (n_nodes,) strip length of each node (m).
     """
@@ -141,7 +141,9 @@ class ModalStructure(AbstractStructure):
     def __init__(self, modal_mass, frequency_hz, damping_ratio, mode_shapes, weights=None):
         self.modal_mass = jnp.asarray(modal_mass, dtype=float)
         self.frequency_hz = jnp.asarray(frequency_hz, dtype=float)
-        self.damping_ratio = jnp.asarray(damping_ratio, dtype=float)
+        zeta = jnp.asarray(damping_ratio, dtype=float)
+        # a scalar damping ratio applies to every mode
+        self.damping_ratio = jnp.broadcast_to(zeta, self.frequency_hz.shape) if zeta.ndim == 0 else zeta
         self.mode_shapes = jnp.asarray(mode_shapes, dtype=float)
         n_nodes = self.mode_shapes.shape[0] if self.mode_shapes.ndim == 3 else 1
         self.weights = jnp.ones(n_nodes) if weights is None else jnp.asarray(weights, dtype=float)

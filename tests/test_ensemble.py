@@ -155,3 +155,32 @@ def test_sharded_ensemble_over_four_host_devices():
     out = subprocess.run([sys.executable, "-c", _SHARD_SCRIPT], env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "SHARDED-OK 4" in out.stdout
+
+
+def test_ensemble_rms_equals_frequency_domain_rms_span_model():
+    # acceptance (multimode span case): a simply supported 400 m girder, 9 nodes, sine modes in y, z, θ
+    # (the K17-like section properties), Davenport coherence along the span. Linear LQS model: the
+    # ensemble σ at quarter- and mid-span equals the frequency-domain σ within the MC interval (3.5 SE).
+    from jaxaero.structure import span_model
+
+    L, n_nodes = 400.0, 9
+    x = np.linspace(0.0, L, n_nodes)
+    shapes = np.zeros((n_nodes, 3, 3))
+    for k in range(3):
+        shapes[:, k, k] = np.sin(np.pi * x / L)
+    gm = np.array([28710.0, 28710.0, 2.992e6]) * L / 2  # generalised masses ∫ m sin² = mL/2
+    span = span_model(gm, [0.401, 0.444, 0.913], 0.01, shapes, x)
+    U, dt, T, disc = 40.0, 0.05, 600.0, 1200
+    gen = SpectralRepresentation(SPEC, COH, x, dt=dt / 2, n_samples=int(round((T + disc * dt) / (dt / 2))) + 1,
+                                 f_max=1.5, components=("u", "w"))
+    res = run_ensemble(span, MODEL, gen, [U], 32, seed=3, dt=dt, discard_steps=disc, nperseg=1024,
+                       chunk_size=32, devices=None)
+    sigma, half = res.q_std(z=3.5)
+    fd = buffeting_response(span, BuffetingAerodynamics(MODEL, B), U, SPEC, COH, node_coordinates=x,
+                            f_max=gen.f_max, f_min=1e-3)
+    fd_std = np.asarray(fd.node_std)
+    for node in (2, 4):
+        err = np.abs(sigma[0, node] - fd_std[node])
+        assert np.all(err <= half[0, node]), (node, sigma[0, node], fd_std[node], half[0, node])
+        assert np.all(half[0, node] / sigma[0, node] < 0.08)
+    assert res.status_counts()[0]["success"] == 32
