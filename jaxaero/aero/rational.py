@@ -34,6 +34,7 @@ from jaxtyping import Array, ArrayLike, Float
 from jaxaero.aero.derivatives import AbstractFlutterDerivatives
 
 __all__ = [
+    "AdmittanceRFA",
     "JONES_COEFFICIENTS",
     "RationalFlutterDerivatives",
     "RationalFunctionApproximation",
@@ -193,3 +194,52 @@ def fit_theodorsen_lags(poles_k=(0.02, 0.08, 0.25, 0.8), k=None) -> tuple[np.nda
 def flat_plate_fitted(poles_k=(0.02, 0.08, 0.25, 0.8)) -> RationalFunctionApproximation:
     """Flat plate with a least-squares multi-lag fit of Theodorsen's C(k) (:func:`fit_theodorsen_lags`)."""
     return flat_plate_rational(*fit_theodorsen_lags(poles_k))
+
+
+class AdmittanceRFA(eqx.Module):
+    """Rational approximation of the buffeting admittances (M25 eq. 12), one per (force, wind component):
+
+        χ_jc(p) = C0_jc + Σ_n C_{n, jc} p/(p + e_n),     p = iK = iωB/U,  e_n > 0 shared poles,
+
+    rows j = (D, L, M), columns c = (u, v, w).  The buffeting force is F_b,j = Σ_c Bw_jc χ_jc ∗ c with
+    Bw the quasi-steady buffeting matrix (K17 eq. 8).  Realisation without wind derivatives: with
+    low-pass states ż_{n,c} = (U/B) e_n (c − z_{n,c}), p/(p + e_n) c = c − z_{n,c}.
+
+    Fields: ``C`` (1 + n, 3, 3) real; ``e`` (n,) poles > 0.  ``AdmittanceRFA.unit()`` is χ ≡ 1.
+    """
+
+    C: Float[Array, "k 3 3"]
+    e: Float[Array, " lags"]
+
+    def __init__(self, C: ArrayLike, e: ArrayLike):
+        self.C = jnp.asarray(C, dtype=float)
+        self.e = jnp.asarray(e, dtype=float).reshape(-1)
+
+    def __check_init__(self):
+        from jaxaero._validate import check_finite, check_positive
+
+        if self.C.ndim != 3 or self.C.shape[1:] != (3, 3) or self.C.shape[0] != 1 + self.e.shape[0]:
+            raise ValueError(
+                f"AdmittanceRFA.C: expected shape (1 + n_lags, 3, 3) = ({1 + self.e.shape[0]}, 3, 3), "
+                f"got {tuple(self.C.shape)}"
+            )
+        check_finite("C", self.C, "AdmittanceRFA.")
+        if self.e.shape[0]:
+            check_positive("e", self.e, "AdmittanceRFA.")
+
+    @classmethod
+    def unit(cls) -> "AdmittanceRFA":
+        return cls(jnp.ones((1, 3, 3)), jnp.zeros((0,)))
+
+    @property
+    def n_lags(self) -> int:
+        return self.e.shape[0]
+
+    def __call__(self, p: ArrayLike) -> Array:
+        """Complex χ(p), shape p.shape + (3, 3)."""
+        p = jnp.asarray(p)
+        out = self.C[0] + 0j * p[..., None, None]
+        if self.n_lags:
+            frac = p[..., None] / (p[..., None] + self.e)
+            out = out + jnp.einsum("...n,nij->...ij", frac, self.C[1:])
+        return out

@@ -1,0 +1,139 @@
+"""Variable-projection RFA identification (identification.rational).
+
+Sources of the expected numbers: REFERENCE_CASES.md ("Analytic references": R.T. Jones' two-lag
+approximation has max |C_fit − C| = 0.0145 on k ∈ [0.01, 10]; issue 4 acceptance 0.015 / 0.002),
+finite differences (gradient), the generating parameters of synthetic data, and invariants.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from identification.rational import (
+    fit_flutter_derivatives,
+    fit_rational,
+    fit_theodorsen,
+    projected_loss,
+)
+from jaxaero.aero.derivatives import FlatPlateDerivatives
+from jaxaero.aero.special import theodorsen
+
+K_DENSE = np.geomspace(0.01, 10.0, 3000)
+
+
+def _theodorsen_err(fit):
+    return float(np.max(np.abs(np.asarray(fit(1j * K_DENSE)) - np.asarray(theodorsen(K_DENSE)))))
+
+
+def test_theodorsen_two_lags_jones_like():
+    # REFERENCE_CASES: Jones' 2-lag fit reaches 0.0145; acceptance ≤ 0.015 on k ∈ [0.01, 10].
+    fit, a, b = fit_theodorsen(2, k=np.geomspace(0.01, 10.0, 200), n_restarts=2)
+    assert _theodorsen_err(fit) <= 0.015
+    # Jones-like: C(0) = c0 + 0 ≈ 1 and C(∞) = c0 − Σa ≈ 1/2 (theory), poles of the Jones order 0.05–0.3
+    assert abs(float(fit.coefficients[0]) - 1.0) < 0.03
+    assert abs(float(fit.coefficients[0]) - a.sum() - 0.5) < 0.03
+    assert 0.02 < b[0] < 0.15 and 0.15 < b[1] < 0.6
+    assert fit.certificate.stable and fit.certificate.min_pole > 0
+
+
+def test_theodorsen_four_lags():
+    # issue acceptance: 4 lags ≤ 0.002 on k ∈ [0.01, 10]
+    fit, _, _ = fit_theodorsen(4, k=np.geomspace(0.01, 10.0, 200), n_restarts=2)
+    assert _theodorsen_err(fit) <= 0.002
+    assert np.all(np.diff(np.asarray(fit.poles)) > 0)
+
+
+def test_flat_plate_fd_matrix_shared_lags():
+    # Flat-plate FD matrix (Theodorsen, exact) with 4 shared lags over K = 0.05–3: the stated accuracy is
+    # every FD within 1 % of that FD's largest magnitude on the range (measured 0.37 %).
+    K = np.geomspace(0.05, 3.0, 40)
+    fd = np.asarray(FlatPlateDerivatives()(K))
+    fit = fit_flutter_derivatives(K, fd, 4, n_restarts=2)
+    rfa = fit.to_rfa()
+    assert rfa.n_lags == 4
+    fr = np.asarray(rfa.flutter_derivatives(K))
+    rows = slice(1, 3)  # the 8 non-zero flat-plate FDs (H1–H4, A1–A4); the drag row is zero
+    err = np.max(np.abs(fr - fd)[:, rows], axis=0)
+    scale = np.max(np.abs(fd[:, rows]), axis=0)
+    nz = scale > 0
+    assert nz.sum() == 8
+    assert np.max(err[nz] / scale[nz]) < 0.01
+    # invariant: quasi-steady limit of the fitted RFA (Q(0) = A1): lift slope 2π, moment slope π/2
+    assert abs(float(rfa.A[0, 1, 2]) - 2 * np.pi) < 0.02 * 2 * np.pi
+    # invariant: the residuals returned are the fit minus the data
+    Q = np.asarray(rfa(1j * K))
+    assert np.allclose(np.asarray(fit.residuals), Q - np.asarray(fit.data), atol=1e-9)
+
+
+def test_gradient_wrt_poles_matches_finite_differences():
+    # independent: central finite differences of the projected loss
+    K = np.geomspace(0.02, 5.0, 50)
+    Y = jnp.asarray(np.asarray(theodorsen(K))[:, None])
+    p = jnp.asarray(1j * K)
+    w = jnp.ones(K.size)
+    x = jnp.asarray([-2.0, -0.5, 0.7])
+    loss = jax.jit(projected_loss, static_argnums=(4, 5))
+    g = np.asarray(jax.jit(jax.grad(projected_loss), static_argnums=(4, 5))(x, p, Y, w, (0,), True))
+    h = 1e-6
+    for i in range(3):
+        e = jnp.zeros(3).at[i].set(h)
+        fd = (loss(x + e, p, Y, w, (0,), True) - loss(x - e, p, Y, w, (0,), True)) / (2 * h)
+        assert abs(g[i] - float(fd)) <= 1e-6 * max(1.0, abs(g).max())
+
+
+def test_recovers_known_poles_from_noisy_data():
+    # synthetic: H = 0.5 + 1.0 p/(p + 0.1) − 0.7 p/(p + 1.2), p = iK, plus complex noise σ = 1e-3
+    K = np.geomspace(0.01, 10.0, 200)  # same shapes as the 2-lag Theodorsen fit: one compilation
+    p = 1j * K
+    H = 0.5 + 1.0 * p / (p + 0.1) - 0.7 * p / (p + 1.2)
+    rng = np.random.default_rng(1)
+    sigma = 1e-3
+    Hn = H + sigma * (rng.standard_normal(K.size) + 1j * rng.standard_normal(K.size)) / np.sqrt(2)
+    fit = fit_rational(K, Hn, 2, terms=(0,), n_restarts=2)
+    d = np.asarray(fit.poles)
+    assert np.allclose(d, [0.1, 1.2], rtol=0.03)
+    assert np.allclose(np.asarray(fit.coefficients), [0.5, 1.0, -0.7], atol=0.02)
+    # invariant: residual RMS ≈ noise σ (5 fitted parameters out of 400 real equations)
+    rms = float(np.sqrt(np.mean(np.abs(np.asarray(fit.residuals)) ** 2)))
+    assert 0.8 * sigma < rms < 1.2 * sigma
+
+
+def test_bad_input():
+    K = np.geomspace(0.1, 2.0, 5)
+    H = np.ones(5, complex)
+    with pytest.raises(ValueError, match="too few"):
+        fit_rational(K, H, 4, terms=(0, 1, 2))
+    with pytest.raises(ValueError, match="non-finite"):
+        fit_rational(K, np.array([1, 2, np.nan, 1, 1], complex), 1, terms=(0,))
+    with pytest.raises(ValueError, match="K must be finite and > 0"):
+        fit_rational(-K, H, 1, terms=(0,))
+    with pytest.raises(ValueError, match="init_poles"):
+        fit_rational(K, H, 1, terms=(0,), init_poles=[-0.3])
+    with pytest.raises(ValueError, match="n_lags"):
+        fit_rational(K, H, 0, terms=(0,))
+    with pytest.raises(ValueError, match="fd must have shape"):
+        fit_flutter_derivatives(K, np.zeros((5, 3, 5)), 1)
+
+
+def test_per_term_poles_recover_each_entry():
+    # synthetic: two entries with different single poles, H_e = c0_e + c_e p/(p + d_e); per-term lags
+    # must recover each entry's own pole (shared lags cannot: one pole for both)
+    K = np.geomspace(0.01, 10.0, 200)
+    p = 1j * K
+    H = np.stack([0.2 + p / (p + 0.1), 1.0 - 0.5 * p / (p + 2.0)], axis=-1)
+    fit = fit_rational(K, H, 1, terms=(0,), shared=False, n_restarts=2)
+    assert np.allclose(np.asarray(fit.poles)[:, 0], [0.1, 2.0], rtol=1e-5)
+    assert fit.max_error < 1e-8
+    assert np.allclose(np.asarray(fit(p)), H, atol=1e-8)
+    # invariant: the shared fit of the same data is worse (one pole for two time scales)
+    shared = fit_rational(K, H, 1, terms=(0,), n_restarts=2)
+    assert shared.max_error > 100 * fit.max_error
+
+
+def test_poles_below_floor_raise():
+    # the true pole 0.1 lies below the requested floor: the fit reports the degenerate pole
+    K = np.geomspace(0.01, 10.0, 200)
+    p = 1j * K
+    with pytest.raises(ValueError, match="poles driven non-positive"):
+        fit_rational(K, 0.5 + p / (p + 0.1), 1, terms=(0,), n_restarts=2, pole_floor=0.5)
