@@ -60,6 +60,9 @@ def factorise_psd_matrix(G: Float[Array, "... n n"]) -> tuple[Array, Array]:
     """
     G = jnp.asarray(G)
     Gh = 0.5 * (G + jnp.conj(jnp.swapaxes(G, -1, -2)))
+    if G.shape[-1] == 1:  # one node: the factor is the clipped square root (no eigen-solver call)
+        lam = jnp.real(Gh[..., 0, :])
+        return jnp.sqrt(jnp.maximum(lam, 0.0))[..., None, :].astype(Gh.dtype), lam[..., 0]
     lam, V = jnp.linalg.eigh(Gh)
     H = V * jnp.sqrt(jnp.maximum(lam, 0.0))[..., None, :]
     return H, lam[..., 0]
@@ -235,13 +238,14 @@ class SpectralRepresentation(eqx.Module):
         """One realisation: (3, n_samples, n_nodes) fluctuations (u, v, w) in m/s at t = k·dt."""
         U = jnp.asarray(U, dtype=self.positions.dtype)
         keys = jax.random.split(key, 3)
-        out = []
-        for c, name in enumerate(COMPONENTS):
-            if name in self.components:
-                out.append(self._component(keys[c], U, c))
-            else:
-                out.append(jnp.zeros((self.n_samples, self.n_nodes), self.positions.dtype))
-        return jnp.stack(out)
+        active = [c for c, name in enumerate(COMPONENTS) if name in self.components]
+        # Components are generated one after another (lax.map, a sequential loop), never as independent
+        # branches: XLA:CPU may run independent branches on its two-thread intra-op pool, and a batched
+        # eigen-solver (or FFT) that then fans out into the same, fully occupied pool deadlocks.
+        fields = jax.lax.map(lambda kc: self._component(kc[0], U, kc[1]),
+                             (keys[jnp.array(active)], jnp.array(active)))
+        out = jnp.zeros((3, self.n_samples, self.n_nodes), self.positions.dtype)
+        return out.at[jnp.array(active)].set(fields)
 
     def sample(self, key: PRNGKeyArray, U) -> TimeSeriesWind:
         """One realisation as a :class:`TimeSeriesWind` (mean speed U, arrays (n_samples, n_nodes))."""
