@@ -137,16 +137,26 @@ class CoupledStep(eqx.Module):
     wind: AbstractWind
     dt: float = eqx.field(static=True)
     divergence_limit: tuple = eqx.field(static=True)
+    A: Array
+    G: Array
+    phi: Array
+
+    def __init__(self, structure, model, wind, dt, divergence_limit):
+        self.structure, self.model, self.wind = structure, model, wind
+        self.dt = float(dt)
+        self.divergence_limit = tuple(float(v) for v in divergence_limit)
+        # Precomputed once, outside the scan: first-order form ẋ = A x + G F with x = (η, η̇) and F the
+        # stacked section forces; section kinematics (q, q̇) = Φ (η, η̇).
+        n_nodes, n_modes = structure.n_nodes, structure.n_modes
+        self.A = structure.state_matrix()
+        Minv = jnp.linalg.inv(structure.mass_matrix())
+        self.phi = structure.mode_shapes.reshape(n_nodes * 3, n_modes)
+        self.G = Minv @ (self.phi * jnp.repeat(structure.weights, 3)[:, None]).T  # (modes, 3·nodes)
 
     def _parts(self):
         structure, n_modes, n_nodes = self.structure, self.structure.n_modes, self.structure.n_nodes
         dtype = structure.mode_shapes.dtype
-        # Precomputed first-order form: ẋ = A x + G F with x = (η, η̇), F the stacked section forces,
-        # and section kinematics (q, q̇) = P x.  Tiny matrices use fused multiply–sum, not dot calls.
-        A = structure.state_matrix()
-        Minv = jnp.linalg.inv(structure.mass_matrix())
-        phi = structure.mode_shapes.reshape(n_nodes * 3, n_modes)
-        G = Minv @ (phi * jnp.repeat(structure.weights, 3)[:, None]).T  # (modes, 3·nodes)
+        A, G, phi = self.A, self.G, self.phi  # tiny matrices: fused multiply–sum, not dot calls
 
         def kinematics(eta, eta_dot, eta_ddot):
             q = _matvec(phi, eta).reshape(n_nodes, 3)
