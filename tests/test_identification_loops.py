@@ -17,22 +17,10 @@ from identification.loops import (
     vstar_weights,
     write_loops_csv,
 )
-from jaxaero.aero.static import PolynomialStaticCoefficients
 from jaxaero.forces.hysteresis import DianaHysteresis
 from jaxaero.loops import torsional_loop
 
-B, RHO, U = 1.0, 1.225, 7.0
-A0 = math.radians(3.5)
-STATIC = PolynomialStaticCoefficients(
-    jnp.array([[0.09, 0.3, 2.0, 0.0], [0.1, 4.5, -3.0, -30.0], [0.03, 0.8, 1.0, -20.0]])
-)
-BETA = np.array(
-    [
-        [0.01, 0.1, -0.05, 2.0, 0.5, 10.0, -5.0],
-        [-0.02, -0.5, -1.0, -5.0, 3.0, -20.0, 20.0],
-        [0.005, -0.2, -0.6, -3.0, 2.0, -30.0, -80.0],
-    ]
-)
+from hysteresis_fixtures import A0, B, BETA, RHO, STATIC, U  # noqa: E402
 TH_TRUE = A0 + math.radians(1.6)
 C_TRUE = np.array([0.0, 0.3, 1.5])
 SHARP = 5.0
