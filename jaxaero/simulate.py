@@ -196,11 +196,20 @@ class CoupledStep(eqx.Module):
         t = (k * dt).astype(dtype)
         # Classical RK4; a model that reads section accelerations gets, at each stage, the modal
         # acceleration of the previous stage (explicit, one-stage lag; exact for q̈-free models).
-        k1, F, a1 = rhs(t, x, acc)
-        in_domain = self.model.valid(x[2], kinematics(x[0], x[1], acc), sample(t))
-        k2, _, a2 = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k1), a1)
-        k3, _, a3 = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k2), a2)
-        k4, _, a4 = rhs(t + dt, _tree_axpy(x, dt, k3), a3)
+        if not self.model.uses_acceleration:  # static branch: no acceleration chain in the loop
+            z = jnp.zeros_like(acc)
+            k1, F, _ = rhs(t, x, z)
+            in_domain = self.model.valid(x[2], kinematics(x[0], x[1], z), sample(t))
+            k2, _, _ = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k1), z)
+            k3, _, _ = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k2), z)
+            k4, _, _ = rhs(t + dt, _tree_axpy(x, dt, k3), z)
+            a4 = acc
+        else:
+            k1, F, a1 = rhs(t, x, acc)
+            in_domain = self.model.valid(x[2], kinematics(x[0], x[1], acc), sample(t))
+            k2, _, a2 = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k1), a1)
+            k3, _, a3 = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k2), a2)
+            k4, _, a4 = rhs(t + dt, _tree_axpy(x, dt, k3), a3)
         new = jax.tree_util.tree_map(
             lambda xi, a, b, c, d: xi + dt / 6 * (a + 2 * b + 2 * c + d), x, k1, k2, k3, k4
         )

@@ -1,5 +1,7 @@
 """The scan simulator: free decay, growth rates vs eigenvalues, divergence status, jit/vmap/grad, float32."""
 
+from typing import ClassVar
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -163,6 +165,7 @@ class _AddedMass(NoAerodynamicForces):
     """Test model: a pure inertial force −m_a q̈ per DOF (fluid added mass), which needs accelerations."""
 
     m_a: tuple = (0.0, 0.0, 0.0)
+    uses_acceleration: ClassVar[bool] = True
 
     def forces(self, state, kin, wind):
         return -jnp.asarray(self.m_a) * kin.qddot

@@ -23,7 +23,7 @@ F = (D [N/m] along wind, L [N/m] up, M [N·m/m] nose-up); wind (U, u along wind,
 from __future__ import annotations
 
 import abc
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -61,7 +61,14 @@ State = Any
 
 
 class AbstractForceModel(eqx.Module):
-    """Base of all aerodynamic force models.  Concrete models are final classes."""
+    """Base of all aerodynamic force models.  Concrete models are final classes.
+
+    ``uses_acceleration`` (class attribute, default True): whether ``forces``/``state_derivative`` read
+    ``kin.qddot``.  Models that never do set it to False, and the coupled simulator then skips handing
+    them stage accelerations (a measurable saving in the hot loop).
+    """
+
+    uses_acceleration: ClassVar[bool] = True
 
     def init(self, kin: Kinematics, wind: WindSample) -> State:
         """Internal aerodynamic states at the start of a run; memoryless models have none."""
@@ -139,6 +146,8 @@ def linearise(model: AbstractForceModel, U, alpha_offset=0.0) -> Linearisation:
 class NoAerodynamicForces(AbstractForceModel):
     """Zero aerodynamic forces: the structure in vacuo (or in still air with aerodynamics neglected),
     e.g. for free-decay checks of the structural model."""
+
+    uses_acceleration: ClassVar[bool] = False
 
     def forces(self, state, kin, wind):
         return jnp.zeros_like(kin.q)

@@ -31,6 +31,8 @@ kinematics adds to it (static deflection included when the structure is free).
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
@@ -56,6 +58,7 @@ class _QuasiSteadyFamily(AbstractForceModel):
     rho: Float[Array, ""]
     alpha0: Float[Array, ""]
     aero_centre: Float[Array, " 3"]
+    uses_acceleration: ClassVar[bool] = False  # memoryless in q, q̇ and the wind only
 
     def __init__(self, coefficients, B, rho=1.225, alpha0=0.0, aero_centre=(0.0, 0.0, 0.0)):
         self.coefficients = coefficients
@@ -89,17 +92,18 @@ class _QuasiSteadyFamily(AbstractForceModel):
         return U_r, W, theta
 
     def _effective_angles(self, kin: Kinematics, wind: WindSample, moving: bool):
-        """(U_r (..., 1), W_r (..., 3), α_e (..., 3)) per force component j = D, L, M (K17 eq. 4)."""
+        """(U_r (..., 1), W_r (..., 3), β (..., 3), α_e (..., 3)) per force component j = D, L, M
+        (K17 eq. 4)."""
         U_r, W, theta = self._relative_wind(kin, wind, moving)
         U_r3 = U_r[..., None]
         beta = jnp.arctan2(W, U_r3)
-        return U_r3, W, self.alpha0 + theta[..., None] + beta
+        return U_r3, W, beta, self.alpha0 + theta[..., None] + beta
 
     def _valid(self, kin: Kinematics, wind: WindSample, moving: bool):
-        return jnp.all(self.coefficients.in_range(self._effective_angles(kin, wind, moving)[2]))
+        return jnp.all(self.coefficients.in_range(self._effective_angles(kin, wind, moving)[3]))
 
     def _nonlinear(self, kin: Kinematics, wind: WindSample, moving: bool):
-        U_r3, W, alpha_e = self._effective_angles(kin, wind, moving)
+        U_r3, W, beta, alpha_e = self._effective_angles(kin, wind, moving)
         UT2 = U_r3**2 + W**2
         C = self.coefficients(alpha_e)  # (..., 3 angles, 3 coefficients)
         cD, cL, cM = C[..., 0, 0], C[..., 1, 1], C[..., 2, 2]
@@ -110,14 +114,9 @@ class _QuasiSteadyFamily(AbstractForceModel):
         # D uses β_D, L uses β_L (K17 eq. 2); F_L at α_eL is needed in D and F_D at α_eD in L.
         FL_at_D = q * UT2[..., 0] * C[..., 0, 1]
         FD_at_L = q * UT2[..., 1] * C[..., 1, 0]
-        # cos β_j = U_r/U_Tj, sin β_j = W_rj/U_Tj (exact; avoids trigonometric calls in the hot loop)
-        # (still air, U_T = 0: β = 0 by convention, guarded so that gradients stay finite)
-        moving_air = UT2[..., :2] > 0
-        inv_UT = 1 / jnp.sqrt(jnp.where(moving_air, UT2[..., :2], 1.0))
-        cb = jnp.where(moving_air, U_r3 * inv_UT, 1.0)
-        sb = jnp.where(moving_air, W[..., :2] * inv_UT, 0.0)
-        D = FD * cb[..., 0] - FL_at_D * sb[..., 0]
-        L = FD_at_L * sb[..., 1] + FL * cb[..., 1]
+        bD, bL = beta[..., 0], beta[..., 1]  # still air (U_T = 0): arctan2(0, 0) = 0, no force
+        D = FD * jnp.cos(bD) - FL_at_D * jnp.sin(bD)
+        L = FD_at_L * jnp.sin(bL) + FL * jnp.cos(bL)
         return jnp.stack([D, L, FM], axis=-1)
 
     def _linear(self, kin: Kinematics, wind: WindSample, moving: bool):
