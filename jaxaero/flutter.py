@@ -82,6 +82,9 @@ __all__ = [
     "flutter_speed",
     "mbm_flutter",
     "modal_matrix",
+    "mode_wise_aero",
+    "mode_wise_sweep",
+    "pk_refine",
     "pk_sweep",
     "selberg",
     "shift_structure",
@@ -538,6 +541,36 @@ def pk_sweep(system: DerivativeSystem, U, n_iter: int = 6) -> EigenSweep:
     return EigenSweep(U, W, VV, n, outside)
 
 
+@eqx.filter_jit
+def pk_refine(system: DerivativeSystem, U, omega, vref, n_iter: int = 80, relax: float = 0.5):
+    """Converge the p-k roots at one speed ``U``: for each mode j, the damped fixed point
+    ω ← ω + relax (Im λ(ω) − ω) with λ(ω) the eigenvalue of A(U, K = Bω/U) whose eigenvector best
+    matches ``vref[:, j]`` (e.g. the last column set of a :func:`pk_sweep`), starting at ``omega[j]``.
+    The relaxation makes the iteration converge where the plain p-k map oscillates (heavily damped
+    branches near coupled flutter).  Returns (λ (n,), eigenvectors (2n, n), residual |Im λ − ω|/ω (n,))."""
+    n = system.n_modes
+    floor = 0.05 * jnp.imag(_still_air_modes(system.structure)[0])
+
+    def one(om0, v0, om_floor):
+        v0s = _scaled(jnp.abs(om0)[None], v0[:, None], n)
+
+        def pick(om):
+            w, V = jnp.linalg.eig(system.pk_state_matrix(U, jnp.maximum(om, om_floor)))
+            score = jnp.where(jnp.imag(w) > 0, _mac(v0s, _scaled(w, V, n))[0], -1.0)
+            k = jnp.argmax(score)
+            return w[k], V[:, k]
+
+        def it(_, om):
+            lam, _ = pick(om)
+            return om + relax * (jnp.imag(lam) - om)
+
+        om = jax.lax.fori_loop(0, n_iter, it, om0)
+        lam, v = pick(om)
+        return lam, v, jnp.abs(jnp.imag(lam) - om) / jnp.abs(om)
+
+    return jax.vmap(one, in_axes=(0, 1, 0), out_axes=(0, 1, 0))(jnp.asarray(omega), jnp.asarray(vref), floor)
+
+
 # ----------------------------------------------------------------------------------------------------
 # Flutter speed
 # ----------------------------------------------------------------------------------------------------
@@ -764,7 +797,7 @@ def _flutter_speed(
         if seed == "pk":
             sw = pk_sweep(sys_ng, Us, n_iter=n_iter)
         else:
-            sw = _mode_wise_sweep(sys_ng, Us, cmbm=True, n_iter=n_iter, coupled=True)
+            sw = mode_wise_sweep(sys_ng, Us, cmbm=True, n_iter=n_iter, coupled=True)
         valid = jnp.ones(n, bool)
         V = sw.eigenvectors[:, :n, :]
     else:
@@ -835,9 +868,10 @@ def _flutter_speed(
 # ----------------------------------------------------------------------------------------------------
 
 
-def _mode_wise_state_matrix(system: DerivativeSystem, U, omegas, coupled: bool = True):
-    """State matrix whose modal aero column j (force due to mode j's motion) uses FDs at K_j = B ω_j/U;
-    ``coupled=False`` keeps only the diagonal (modal self-excited) terms."""
+def mode_wise_aero(system: DerivativeSystem, U, omegas, coupled: bool = True):
+    """Modal aerodynamic (K_a, C_a) whose column j (force due to mode j's motion) uses the FDs at
+    K_j = B ω_j/U (MBM/CMBM, K17 §2.4); ``coupled=False`` keeps only the diagonal (modal self-excited)
+    terms.  ``omegas`` (n_modes,) rad/s."""
     K = system.B * omegas / U  # (n,)
     Qs = system.section_matrix(U, omegas, K)  # (n, 3, 3): section matrix at each mode's frequency
     G = strip_tensor(system.structure)
@@ -847,12 +881,18 @@ def _mode_wise_state_matrix(system: DerivativeSystem, U, omegas, coupled: bool =
     Qm = Qm_all[cols, :, cols].T  # Qm[:, j] = Qm_all[j][:, j]
     if not coupled:
         Qm = jnp.diag(jnp.diag(Qm))
-    Ka = jnp.real(Qm)
-    Ca = jnp.imag(Qm) / omegas[None, :]
-    return system.structure.state_matrix(Ka, Ca)
+    return jnp.real(Qm), jnp.imag(Qm) / omegas[None, :]
 
 
-def _mode_wise_sweep(system, Us, cmbm: bool, n_iter: int, coupled: bool):
+def _mode_wise_state_matrix(system: DerivativeSystem, U, omegas, coupled: bool = True):
+    """State matrix with the modal aerodynamic matrices of :func:`mode_wise_aero`."""
+    return system.structure.state_matrix(*mode_wise_aero(system, U, omegas, coupled))
+
+
+def mode_wise_sweep(system: DerivativeSystem, Us, cmbm: bool, n_iter: int = 8, coupled: bool = True) -> EigenSweep:
+    """Eigenvalues (one branch per structural mode) of the MBM (``cmbm=False``: FDs at the still-air
+    frequencies) or CMBM (``cmbm=True``: at the in-wind frequencies Im λ_j, iterated ``n_iter`` times at
+    each speed, warm-started from the previous one) state matrix along the speeds ``Us`` (increasing)."""
     n = system.n_modes
     w0, V0 = _still_air_modes(system.structure)
     om_nat = jnp.imag(w0)
@@ -899,7 +939,7 @@ def mbm_flutter(system: DerivativeSystem, U_max, n_sweep: int = 400, aero_coupli
 @eqx.filter_jit
 def _mode_wise_flutter(system, U_max, n_sweep, cmbm, n_iter, coupled):
     Us = jnp.linspace(U_max / n_sweep, U_max, n_sweep)
-    sw = _mode_wise_sweep(system, Us, cmbm=cmbm, n_iter=n_iter, coupled=coupled)
+    sw = mode_wise_sweep(system, Us, cmbm=cmbm, n_iter=n_iter, coupled=coupled)
     U, b = _crossing_speed(sw)
     return U, b, sw
 

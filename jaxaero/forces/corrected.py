@@ -10,10 +10,20 @@ Aerodynamic centres (K17 eq. 11 rewritten in scanlan-up): matching the θ̇ term
 Correction coefficients (K17 eq. 10): K*_D = K² P3 / C_D′, K*_L = K² H3 / C_L′, K*_M = K² A3 / C_M′
 (the ratio of the dynamic to the static moment/lift slope at the reduced frequency of interest).
 
-CQS (K17 eq. 9 linearised about α0 with constant K*_j): the LQS model with slopes K*_j C_j′ and
-aerodynamic centres m_j, plus the admittance phase-lag term n_j ẇ in the effective angle (K17 eq. 20):
-W_rj = w − ż + m_j B θ̇ + n_j ẇ ... the ẇ term needs the wind derivative, which the force protocol
-does not supply, so ``n_j`` is provided by :func:`phase_lag_coefficient` for frequency-domain use only.
+CQS (K17 eq. 9): the QS model (:mod:`.quasi_steady`) with the static coefficients replaced by the
+corrected coefficients :class:`CorrectedStaticCoefficients`
+
+    C*_j(α) = C_j(α_s) + ∫_{α_s}^{α} K*_j(a) C_j′(a) da        (K*_j constant or a function of α),
+
+the aerodynamic centres m_j, and the admittance phase-lag term of K17 eq. 20, W_rj = w − ż + m_j B θ̇ +
+n_j ẇ (:class:`CorrectedQuasiSteady`; ``linear=True`` gives its tangent at α_s, the linearised CQS).
+The rate ẇ comes from the wind sample when it carries one (``wdot``, e.g.
+:class:`jaxaero.forces.hybrid.WindWithRate`: exact); otherwise the model realises n_j ẇ causally with a
+first-order filter state z_j per component, τ_j ż_j = w − z_j with τ_j = |n_j|, and
+n_j ẇ ≈ sign(n_j)(w − z_j): for a lag (n_j < 0, e.g. Sears) the effective gust is exactly the lagged
+gust z_j, with transfer 1/(1 + iω|n_j|) whose phase −atan(ω|n_j|) ≈ ωn_j at the low frequencies where the
+CQS is meant to hold.  RK4 needs dt < 2.78 |n_j| for the filter; set n_j = 0 for lags much shorter than dt.
+:func:`corrected_quasi_steady` builds either form from FDs and admittances.
 
 MQS (K17 eq. 12): self-excited forces ½ρU² (K-independent FD-like coefficients) — ``fd_bar`` (3, 6)
 scanlan-up fitted over a K range by least squares (:func:`mqs_least_squares`) or taken at one K (the
@@ -22,17 +32,22 @@ secant of the aerodynamic transfer, :func:`mqs_secant`).
 
 from __future__ import annotations
 
+from typing import ClassVar
+
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._validate import check_finite, check_positive
+from .._validate import check_finite, check_positive, is_concrete
 from ..aero.rational import fd_to_matrices
-from ..aero.static import AbstractStaticCoefficients, LinearStaticCoefficients
+from ..aero.static import AbstractStaticCoefficients
 from .base import AbstractForceModel, Kinematics, WindSample
-from .quasi_steady import LinearQuasiSteady
+from .quasi_steady import _QuasiSteadyFamily
 
 __all__ = [
+    "CorrectedQuasiSteady",
+    "CorrectedStaticCoefficients",
     "ModifiedQuasiSteady",
     "aerodynamic_centres",
     "correction_coefficients",
@@ -76,21 +91,207 @@ def phase_lag_coefficient(chi_w, K, U, B) -> Array:
     return jnp.imag(chi_w) / jnp.real(chi_w) * B / (jnp.asarray(K, dtype=float) * U)
 
 
-def corrected_quasi_steady(coefficients: AbstractStaticCoefficients, fd, K, B, rho=1.225, alpha0=0.0):
-    """Linearised CQS: an LQS model with slopes K*_j C_j′ (K17 eqs. 9–10, constant K* at ``K``) and
-    aerodynamic centres m_j from the FDs at ``K`` (eq. 11).  ``K`` is the reduced frequency of interest,
-    e.g. that of (f_h + f_α)/2 or of f_α at the speed considered (K17 Table 1's two CQS variants)."""
+_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(8)
+
+
+class CorrectedStaticCoefficients(AbstractStaticCoefficients):
+    """Corrected static coefficients of the CQS model (K17 eq. 9), about the static angle ``alpha_s``:
+
+        C*_j(α) = C_j(α_s) + ∫_{α_s}^{α} K*_j(a) C_j′(a) da.
+
+    Fields:
+        base: the measured static coefficients C_j(α).
+        alpha_s: the static (mean) angle of attack α_s (rad) the correction is taken about.
+        k_star: (3,) constant (K*_D, K*_L, K*_M) — then C*_j = C_j(α_s) + K*_j (C_j(α) − C_j(α_s))
+            exactly — or (n, 3) values of K*_j at the angles ``alpha_grid`` (n,) (rad, strictly
+            increasing), interpolated linearly in α and integrated piece by piece between the grid
+            angles by 8-point Gauss–Legendre quadrature (exact for K* C′ polynomial of degree ≤ 15
+            on each piece, e.g. a cubic-spline table).
+        alpha_grid: None (constant K*) or the (n,) angles of ``k_star``.
+
+    Out of range: the grid is not extrapolated; :meth:`in_range` is False outside it (and where the
+    base is), so a simulation leaving the grid ends with status OUT_OF_RANGE, and a concrete query
+    outside it raises ValueError.  K*_j = 1 everywhere gives back ``base``.
+    """
+
+    base: AbstractStaticCoefficients
+    alpha_s: Float[Array, ""]
+    k_star: Float[Array, "... 3"]
+    alpha_grid: Float[Array, " n"] | None
+
+    def __init__(self, base, alpha_s, k_star, alpha_grid=None):
+        self.base = base
+        self.alpha_s = jnp.asarray(alpha_s, dtype=float)
+        self.k_star = jnp.asarray(k_star, dtype=float)
+        self.alpha_grid = None if alpha_grid is None else jnp.asarray(alpha_grid, dtype=float)
+
+    def __check_init__(self):
+        where = "CorrectedStaticCoefficients."
+        if not isinstance(self.base, AbstractStaticCoefficients):
+            raise ValueError(f"{where}base must be AbstractStaticCoefficients, got {type(self.base).__name__}")
+        check_finite("alpha_s", self.alpha_s, where)
+        check_finite("k_star", self.k_star, where)
+        if self.alpha_grid is None:
+            if self.k_star.shape != (3,):
+                raise ValueError(f"{where}k_star: expected shape (3,) without alpha_grid, got {self.k_star.shape}")
+            return
+        g = self.alpha_grid
+        if g.ndim != 1 or g.shape[0] < 2 or self.k_star.shape != (g.shape[0], 3):
+            raise ValueError(f"{where}alpha_grid (n >= 2,) and k_star (n, 3) expected, got {g.shape} and {self.k_star.shape}")
+        check_finite("alpha_grid", g, where)
+        if is_concrete(g) and not np.all(np.diff(np.asarray(g)) > 0):
+            raise ValueError(f"{where}alpha_grid must be strictly increasing, got {np.asarray(g)}")
+        if is_concrete(self.alpha_s) and not float(g[0]) <= float(self.alpha_s) <= float(g[-1]):
+            raise ValueError(f"{where}alpha_s = {float(self.alpha_s)} rad lies outside alpha_grid [{float(g[0])}, {float(g[-1])}]")
+
+    @classmethod
+    def from_derivatives(cls, base, alpha_s, fd, K, alpha_grid=None):
+        """K*_j from scanlan-up FDs (K17 eq. 10) at the reduced frequency ``K``: ``fd`` (3, 6) at α_s
+        (constant K*), or (n, 3, 6) measured at the angles ``alpha_grid`` (n,) (α-dependent K*)."""
+        fd = jnp.asarray(fd, dtype=float)
+        if alpha_grid is None:
+            return cls(base, alpha_s, correction_coefficients(fd, K, base.derivative(jnp.asarray(alpha_s, dtype=float))))
+        g = jnp.asarray(alpha_grid, dtype=float)
+        if fd.shape != g.shape + (3, 6):
+            raise ValueError(f"CorrectedStaticCoefficients.from_derivatives: fd must have shape {g.shape + (3, 6)}, got {fd.shape}")
+        return cls(base, alpha_s, correction_coefficients(fd, K, base.derivative(g)), g)
+
+    def _k_at(self, alpha):
+        if self.alpha_grid is None:
+            return jnp.broadcast_to(self.k_star, jnp.shape(alpha) + (3,))
+        g = self.alpha_grid
+        return jnp.stack([jnp.interp(alpha, g, self.k_star[:, j]) for j in range(3)], axis=-1)
+
+    def _check_concrete(self, alpha):
+        if self.alpha_grid is None or not is_concrete(alpha):
+            return
+        a = np.asarray(alpha)
+        lo, hi = float(self.alpha_grid[0]), float(self.alpha_grid[-1])
+        if np.any((a < lo) | (a > hi)):
+            bad = a[(a < lo) | (a > hi)].ravel()[0]
+            raise ValueError(f"CorrectedStaticCoefficients: alpha = {bad} rad outside the K* grid [{lo}, {hi}] (no extrapolation)")
+
+    def __call__(self, alpha):
+        alpha = jnp.asarray(alpha, dtype=float)
+        self._check_concrete(alpha)
+        C_s = self.base(self.alpha_s)
+        if self.alpha_grid is None:
+            return C_s + self.k_star * (self.base(alpha) - C_s)
+        # ∫ over [α_s, α] split at the grid nodes: Gauss–Legendre on each piece where K* is linear
+        g = self.alpha_grid
+        lo_q, hi_q = jnp.minimum(alpha, self.alpha_s), jnp.maximum(alpha, self.alpha_s)
+        lo = jnp.clip(lo_q[..., None], g[:-1], g[1:])  # (..., n−1)
+        hi = jnp.clip(hi_q[..., None], g[:-1], g[1:])
+        half = 0.5 * (hi - lo)
+        nodes = (lo + half)[..., None] + half[..., None] * jnp.asarray(_GAUSS_X)  # (..., n−1, 8)
+        integrand = self._k_at(nodes) * self.base.derivative(nodes)  # (..., n−1, 8, 3)
+        total = jnp.einsum("...i,q,...iqj->...j", half, jnp.asarray(_GAUSS_W), integrand)
+        return C_s + jnp.sign(alpha - self.alpha_s)[..., None] * total
+
+    def derivative(self, alpha):
+        alpha = jnp.asarray(alpha, dtype=float)
+        self._check_concrete(alpha)
+        return self._k_at(alpha) * self.base.derivative(alpha)
+
+    def in_range(self, alpha):
+        ok = self.base.in_range(alpha)
+        if self.alpha_grid is not None:
+            alpha = jnp.asarray(alpha)
+            ok = ok & (alpha >= self.alpha_grid[0]) & (alpha <= self.alpha_grid[-1])
+        return ok
+
+
+class CorrectedQuasiSteady(_QuasiSteadyFamily):
+    """CQS force model (module docstring; K17 eqs. 9–11 and 20–21).
+
+    Fields (besides those of the QS family): ``coefficients`` should be a
+    :class:`CorrectedStaticCoefficients` (any static coefficients are accepted: K* = 1);
+    ``phase_lag`` (3,) n_j in s; ``linear`` (static): False — nonlinear CQS (the QS forces of K17 eqs.
+    2–5 with the corrected coefficients), True — its linearisation about α0 (LQS form, K17 eq. 6).
+    State: the filtered gust z (..., 3) when the wind sample carries no ``wdot``.
+    """
+
+    phase_lag: Float[Array, " 3"]
+    linear: bool = eqx.field(static=True)
+    uses_acceleration: ClassVar[bool] = False
+
+    def __init__(self, coefficients, B, rho=1.225, alpha0=0.0, aero_centre=(0.0, 0.0, 0.0), phase_lag=(0.0, 0.0, 0.0),
+                 linear: bool = False):
+        super().__init__(coefficients, B, rho=rho, alpha0=alpha0, aero_centre=aero_centre)
+        self.phase_lag = jnp.broadcast_to(jnp.asarray(phase_lag, dtype=float), (3,))
+        self.linear = bool(linear)
+
+    def __check_init__(self):
+        check_finite("phase_lag", self.phase_lag, "CorrectedQuasiSteady.")
+
+    def init(self, kin: Kinematics, wind: WindSample):
+        return {"z": wind.w[..., None] * jnp.ones(kin.q.shape, dtype=kin.q.dtype)}
+
+    def _tau(self):
+        n = jnp.abs(self.phase_lag)
+        return jnp.where(n > 0, n, 1.0)
+
+    def state_derivative(self, state, kin: Kinematics, wind: WindSample):
+        z = state["z"]
+        rate = (wind.w[..., None] - z) / self._tau()
+        return {"z": jnp.where(self.phase_lag != 0, rate, 0.0)}
+
+    def _with_gust(self, state, wind: WindSample):
+        wdot = getattr(wind, "wdot", None)
+        w = wind.w[..., None]
+        if wdot is not None:
+            lead = self.phase_lag * jnp.asarray(wdot)[..., None]
+        else:
+            lead = jnp.sign(self.phase_lag) * (w - state["z"])  # n_j ẇ ≈ sign(n_j)(w − z_j)
+        return _GustWind(wind.U, wind.u, wind.v, wind.w, w + lead)
+
+    def _vertical_gust(self, wind):
+        wj = getattr(wind, "w_components", None)
+        return super()._vertical_gust(wind) if wj is None else wj
+
+    def forces(self, state, kin, wind):
+        gw = self._with_gust(state, wind)
+        return self._linear(kin, gw, moving=True) if self.linear else self._nonlinear(kin, gw, moving=True)
+
+    def valid(self, state, kin, wind):
+        if self.linear:
+            return jnp.asarray(True)
+        return self._valid(kin, self._with_gust(state, wind), moving=True)
+
+
+class _GustWind(WindSample):
+    """A wind sample with the per-component effective vertical gust (..., 3) of the CQS."""
+
+    w_components: Array
+
+
+def corrected_quasi_steady(coefficients: AbstractStaticCoefficients, fd, K, B, rho=1.225, alpha0=0.0, *,
+                           linear: bool = True, chi_w=None, U=None, fd_grid=None, alpha_grid=None):
+    """CQS model from the FDs at the reduced frequency of interest ``K`` (K17 eqs. 9–11, 20–21).
+
+    K*_j by eq. 10 and aerodynamic centres m_j by eq. 11 from the scanlan-up ``fd`` (3, 6) at ``K`` and
+    α0; ``K`` is e.g. that of (f_h + f_α)/2 or of f_α at the speed considered (K17 Table 1's two CQS
+    variants).  ``chi_w`` (3,) complex w-admittances at K with the mean speed ``U`` add the phase-lag
+    times n_j (eq. 21).  ``fd_grid`` (n, 3, 6) FDs at K measured at the angles ``alpha_grid`` (n,) make K*
+    α-dependent (eq. 9 with K*(α)).  ``linear=True`` (default) returns the linearised CQS (an LQS with
+    slopes K*_j C_j′ and centres m_j), ``linear=False`` the nonlinear CQS.
+    """
     fd = jnp.asarray(fd)
     if fd.shape != (3, 6):
         raise ValueError(f"corrected_quasi_steady: fd must be the (3, 6) FDs at K, got shape {fd.shape}")
     check_positive("K", K, "corrected_quasi_steady.")
     a0 = jnp.asarray(alpha0, dtype=float)
-    C = coefficients(a0)
-    dC = coefficients.derivative(a0)
-    Ks = correction_coefficients(fd, K, dC)
-    m = aerodynamic_centres(fd, K, C)
-    lin = LinearStaticCoefficients(C, Ks * dC, a0)
-    return LinearQuasiSteady(lin, B, rho, alpha0=a0, aero_centre=m)
+    if fd_grid is None:
+        corrected = CorrectedStaticCoefficients.from_derivatives(coefficients, a0, fd, K)
+    else:
+        corrected = CorrectedStaticCoefficients.from_derivatives(coefficients, a0, fd_grid, K, alpha_grid)
+    m = aerodynamic_centres(fd, K, coefficients(a0))
+    n = jnp.zeros(3)
+    if chi_w is not None:
+        if U is None:
+            raise ValueError("corrected_quasi_steady: chi_w needs the mean speed U")
+        n = phase_lag_coefficient(jnp.asarray(chi_w), K, U, B)
+    return CorrectedQuasiSteady(corrected, B, rho, alpha0=a0, aero_centre=m, phase_lag=n, linear=linear)
 
 
 class ModifiedQuasiSteady(AbstractForceModel):

@@ -49,7 +49,7 @@ from ..wind.deterministic import TimeSeriesWind
 from ..wind.filters import cutoff_from_reduced_velocity, split_wind
 from .band_superposition import RheologicalSelfExcited, RheologicalTransfer, _bcast_rate
 from .base import AbstractForceModel, Kinematics, WindSample
-from .corrected import aerodynamic_centres, phase_lag_coefficient
+from .corrected import CorrectedStaticCoefficients, aerodynamic_centres, phase_lag_coefficient
 from .quasi_steady import QuasiSteady, _QuasiSteadyFamily
 from .unsteady import LinearUnsteady
 
@@ -84,18 +84,25 @@ class CorrectedQuasiSteadyLF(QuasiSteady):
         return U_r, W, theta
 
 
-def corrected_lf_model(coefficients, fd, K, B, rho=1.225, alpha0=0.0, chi_w=None, U=None) -> CorrectedQuasiSteadyLF:
+def corrected_lf_model(coefficients, fd, K, B, rho=1.225, alpha0=0.0, chi_w=None, U=None,
+                       k_star: bool = False) -> CorrectedQuasiSteadyLF:
     """The D13 LF model from scanlan-up FDs ``fd`` (3, 6) at a high-V* reduced frequency ``K`` (D13:
     V* > 15, i.e. K < 0.42): ``m_j`` by :func:`~.corrected.aerodynamic_centres` (D13 eq. 11) and, when the
     w-admittances ``chi_w`` (3,) complex at K and the mean speed ``U`` are given, ``n_j`` (s) by
-    :func:`~.corrected.phase_lag_coefficient` (D13 eq. 12 / K17 eq. 21)."""
+    :func:`~.corrected.phase_lag_coefficient` (D13 eq. 12 / K17 eq. 21).  ``k_star=True`` also applies
+    Diana's correction coefficients K*_j (K17 eqs. 9–10) from the FDs at K to the static coefficients
+    (:class:`~.corrected.CorrectedStaticCoefficients` about α0); K*_j → 1 as V* → ∞ for a
+    quasi-steady-consistent deck, so the default (False) is the plain QS LF model of K17 eq. 19."""
     a0 = jnp.asarray(alpha0, dtype=float)
-    m = aerodynamic_centres(jnp.asarray(fd, dtype=float), K, coefficients(a0))
+    fd = jnp.asarray(fd, dtype=float)
+    m = aerodynamic_centres(fd, K, coefficients(a0))
     n = jnp.zeros(3)
     if chi_w is not None:
         if U is None:
             raise ValueError("corrected_lf_model: chi_w needs the mean speed U")
         n = phase_lag_coefficient(jnp.asarray(chi_w), K, U, B)
+    if k_star:
+        coefficients = CorrectedStaticCoefficients.from_derivatives(coefficients, a0, fd, K)
     return CorrectedQuasiSteadyLF(coefficients, B, rho=rho, alpha0=a0, aero_centre=m, phase_lag=n)
 
 

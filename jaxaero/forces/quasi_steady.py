@@ -79,10 +79,15 @@ class _QuasiSteadyFamily(AbstractForceModel):
                 f"{where}coefficients must be an AbstractStaticCoefficients, got {type(self.coefficients).__name__}"
             )
 
+    def _vertical_gust(self, wind: WindSample):
+        """The vertical gust seen by each force component j = D, L, M, (..., 3) (m/s); the plain QS
+        family sees ``w`` in all three (CQS adds its phase-lag term here)."""
+        return wind.w[..., None] * jnp.ones(3, dtype=wind.w.dtype)
+
     def _relative_wind(self, kin: Kinematics, wind: WindSample, moving: bool):
         """(U_r (...), W_r (..., 3) per force component j = D, L, M, θ (...))."""
         U_r = wind.U + wind.u
-        W = wind.w[..., None] * jnp.ones(3, dtype=wind.w.dtype)
+        W = self._vertical_gust(wind)
         theta = jnp.zeros_like(U_r)
         if moving:
             ydot, zdot, thdot = kin.qdot[..., 0], kin.qdot[..., 1], kin.qdot[..., 2]
@@ -126,7 +131,7 @@ class _QuasiSteadyFamily(AbstractForceModel):
         cD, cL, cM = C[0], C[1], C[2]
         dD, dL, dM = dC[0], dC[1], dC[2]
         u_eff = wind.u
-        W = wind.w[..., None] * jnp.ones(3, dtype=wind.w.dtype)
+        W = self._vertical_gust(wind)
         theta = jnp.zeros_like(U + u_eff)
         if moving:
             u_eff = u_eff - kin.qdot[..., 0]

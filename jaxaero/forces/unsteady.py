@@ -26,8 +26,19 @@ The coupled simulator hands ``forces`` the previous RK stage's acceleration (the
 Time-domain MBM (K17 §2.4): :func:`mode_by_mode` — for a section whose DOFs are its modes, the forces
 due to DOF j's motion use the FDs frozen at that DOF's still-air frequency, K_j = 2π f_j B/U (a
 column-wise secant MQS, :class:`~jaxaero.forces.corrected.ModifiedQuasiSteady`); ``coupled=False``
-keeps only the diagonal (each mode its own self-excited force).  Time-domain CMBM (in-wind frequency
-iteration) is not implemented; see :func:`jaxaero.flutter.cmbm_flutter` for its flutter analysis.
+keeps only the diagonal (each mode its own self-excited force).
+
+Time-domain CMBM (K17 §2.4, eq. 14): :func:`complex_mode_by_mode` — a frequency-independent linear
+self-excited model at mean speed U whose state matrix has, exactly, the complex modes of the
+frequency-dependent system: the p-k eigenvalue λ_j and eigenvector ψ_j of every structural mode (each at
+its own in-wind frequency, tracked from low speed), assembled as X = Re[Ψ Λ Ψ⁻¹] with the conjugate
+pairs.  Because every ψ_j = (φ_j, λ_j φ_j), X is again a second-order (companion) matrix
+[[0, I], [−M⁻¹K_s, −M⁻¹C_s]], so it defines modal aerodynamic matrices K_a = K + M X₂₁, C_a = C + M X₂₂
+that act like any section force model in the simulator (``method="complex-modes"``, default).  Its
+damping crosses zero exactly where the p-k damping does (K17: "the CMBM model has the same complex modal
+properties as the full frequency-independent system").  ``method="columns"`` instead freezes column j of
+the modal aerodynamic matrix at mode j's in-wind frequency, the assembly of
+:func:`jaxaero.flutter.cmbm_flutter` (same eigenvalues as that sweep).
 """
 
 from __future__ import annotations
@@ -48,6 +59,7 @@ __all__ = [
     "PrecomputedBuffeting",
     "buffeting_matrix",
     "fft_buffeting_forces",
+    "complex_mode_by_mode",
     "mode_by_mode",
 ]
 
@@ -297,3 +309,82 @@ def mode_by_mode(derivatives, U, frequency_hz, B, rho=1.225, coupled: bool = Fal
     if not coupled:
         stiff, damp = np.diag(np.diag(stiff)), np.diag(np.diag(damp))
     return ModifiedQuasiSteady(stiff, damp, B, rho)
+
+
+def _section_mqs(structure, Ka, Ca, U, B, rho):
+    """The :class:`~jaxaero.forces.corrected.ModifiedQuasiSteady` section model whose modal matrices on
+    the one-node ``structure`` are (Ka, Ca): section K = P Ka Pᵀ / w with P = Φ(ΦᵀΦ)⁻¹."""
+    from .corrected import ModifiedQuasiSteady
+
+    phi = jnp.asarray(structure.mode_shapes)[0]  # (3, m)
+    w = jnp.asarray(structure.weights)[0]
+    P = phi @ jnp.linalg.inv(phi.T @ phi)
+    Ks, Cs = P @ Ka @ P.T / w, P @ Ca @ P.T / w
+    S = jnp.asarray([B, B, B**2])
+    T = jnp.asarray([1 / B, 1 / B, 1.0])
+    scale = 0.5 * rho * U**2 * S[:, None] * T[None, :]
+    return ModifiedQuasiSteady(Ks / scale, Cs * U / (B * scale), B, rho)
+
+
+def complex_mode_by_mode(system, U, *, method: str = "complex-modes", n_sweep: int = 60, n_iter: int = 8):
+    """Time-domain CMBM force model at mean speed ``U`` (m/s) (module docstring; K17 §2.4, eq. 14).
+
+    Args:
+        system: a one-node :class:`jaxaero.flutter.DerivativeSystem` (a section: its FDs, structure,
+            B, ρ); the complex modes are those of this structure.
+        U: mean wind speed (m/s) > 0.
+        method: ``"complex-modes"`` (exact complex modal properties, p-k eigenpairs) or ``"columns"``
+            (column-wise in-wind frequencies, as :func:`jaxaero.flutter.cmbm_flutter`).
+        n_sweep: speeds from U/n_sweep to U along which the modes are tracked (mode identity).
+        n_iter: frequency iterations per speed.
+
+    Returns:
+        a :class:`~jaxaero.forces.corrected.ModifiedQuasiSteady` (self-excited forces only; add the
+        buffeting forces, e.g. by the FFT method, separately), whose ``rfa()`` gives its flutter system.
+
+    Raises ValueError for a multi-node structure, an unknown method, U <= 0, a mode without an
+    oscillatory root at U (overdamped, e.g. past divergence) or FDs read outside their table.
+    """
+    from ..flutter import DerivativeSystem, mode_wise_aero, mode_wise_sweep, pk_refine, pk_sweep
+
+    if not isinstance(system, DerivativeSystem):
+        raise ValueError(f"complex_mode_by_mode: system must be a DerivativeSystem, got {type(system).__name__}")
+    st = system.structure
+    if st.n_nodes != 1:
+        raise ValueError(f"complex_mode_by_mode: needs a one-node section structure, got {st.n_nodes} nodes")
+    if method not in ("complex-modes", "columns"):
+        raise ValueError(f"complex_mode_by_mode: method must be 'complex-modes' or 'columns', got {method!r}")
+    if not float(U) > 0:
+        raise ValueError(f"complex_mode_by_mode: U must be > 0, got {U}")
+    Us = jnp.linspace(float(U) / n_sweep, float(U), n_sweep)
+    n = st.n_modes
+    if method == "columns":
+        sw = mode_wise_sweep(system, Us, cmbm=True, n_iter=n_iter, coupled=True)
+        lam = np.asarray(sw.eigenvalues[-1])
+    else:
+        sw = pk_sweep(system, Us, n_iter=n_iter)
+        lam, V, res = pk_refine(system, jnp.asarray(float(U)), jnp.imag(sw.eigenvalues[-1]), sw.eigenvectors[-1])
+        lam, V, res = np.asarray(lam), np.asarray(V), np.asarray(res)
+        if not np.all(res < 1e-6):
+            raise ValueError(
+                f"complex_mode_by_mode: at U = {float(U)} m/s the p-k iteration of mode(s) {np.flatnonzero(res >= 1e-6).tolist()} "
+                f"did not converge (residuals {res}); such a branch usually has no oscillatory p-k root there "
+                "(overdamped, e.g. heave close to coupled flutter), and CMBM is undefined for it")
+        Kj = float(system.B) * lam.imag / float(U)
+        from ..flutter import _table_range
+
+        Kmin, Kmax = (float(k) for k in _table_range(system.derivatives))
+        if np.any((Kj < Kmin) | (Kj > Kmax)):
+            raise ValueError(f"complex_mode_by_mode: at U = {float(U)} m/s the modes' reduced frequencies {Kj} leave the FD table [{Kmin}, {Kmax}]")
+    if not np.all(np.isfinite(lam)) or np.any(lam.imag <= 0):
+        raise ValueError(f"complex_mode_by_mode: at U = {float(U)} m/s not every mode has an oscillatory root (eigenvalues {lam})")
+    if method == "columns":
+        Ka, Ca = mode_wise_aero(system, float(U), jnp.asarray(lam.imag), coupled=True)
+    else:
+        Psi = np.concatenate([V, V.conj()], axis=1)
+        if np.linalg.cond(Psi) > 1e10:
+            raise ValueError(f"complex_mode_by_mode: the complex modes at U = {float(U)} m/s are (nearly) parallel (cond {np.linalg.cond(Psi):.3g}); CMBM is undefined there")
+        X = np.real(Psi @ np.diag(np.concatenate([lam, lam.conj()])) @ np.linalg.inv(Psi))
+        Mm, Km, Cm = (np.asarray(a) for a in (st.mass_matrix(), st.stiffness_matrix(), st.damping_matrix()))
+        Ka, Ca = Km + Mm @ X[n:, :n], Cm + Mm @ X[n:, n:]
+    return _section_mqs(st, jnp.asarray(Ka), jnp.asarray(Ca), float(U), system.B, system.rho)
