@@ -62,7 +62,7 @@ def test_alpha_dependent_correction_equals_scipy_quadrature():
     for alpha in np.deg2rad([-7.5, -2.0, 0.3, 5.0, 7.9]):
         got = np.asarray(cc(alpha))
         for j in range(3):
-            f = lambda a, j=j: np.interp(a, grid, ks[:, j]) * float(TABLE.derivative(a)[j])  # noqa: E731
+            f = lambda a, j=j: np.interp(a, grid, ks[:, j]) * float(TABLE.derivative(a)[j])
             ref = float(TABLE(0.01)[j]) + integrate.quad(f, 0.01, alpha, points=list(grid), limit=200)[0]
             assert got[j] == pytest.approx(ref, abs=2e-5)
     # derivative: fundamental theorem of calculus, against the autodiff of the integral
@@ -180,7 +180,7 @@ def test_lf_model_k_star_option():
 # --------------------------------------------------------------------------------------------------
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _k17_system():
     # K17-like section (REFERENCE_CASES.md) with flat-plate FDs: its heave branch keeps a p-k root up to flutter
     st = section_model(28710.0, 2.992e6, (0.444, 0.913), 0.01, dofs="zt")

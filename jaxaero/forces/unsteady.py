@@ -44,7 +44,6 @@ the modal aerodynamic matrix at mode j's in-wind frequency, the assembly of
 from __future__ import annotations
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -58,8 +57,8 @@ __all__ = [
     "LinearUnsteady",
     "PrecomputedBuffeting",
     "buffeting_matrix",
-    "fft_buffeting_forces",
     "complex_mode_by_mode",
+    "fft_buffeting_forces",
     "mode_by_mode",
 ]
 
@@ -243,7 +242,7 @@ class LinearUnsteady(AbstractForceModel):
         S, T = self._scales()
         U = jnp.asarray(wind.U)[..., None]
         A = self.rfa.A
-        mv = lambda M, v: jnp.einsum("ij,...j->...i", M, v)  # noqa: E731
+        mv = lambda M, v: jnp.einsum("ij,...j->...i", M, v)
         Fh = (
             mv(A[0], kin.q * T)
             + (self.B / U) * mv(A[1], kin.qdot * T)
@@ -345,7 +344,13 @@ def complex_mode_by_mode(system, U, *, method: str = "complex-modes", n_sweep: i
     Raises ValueError for a multi-node structure, an unknown method, U <= 0, a mode without an
     oscillatory root at U (overdamped, e.g. past divergence) or FDs read outside their table.
     """
-    from ..flutter import DerivativeSystem, mode_wise_aero, mode_wise_sweep, pk_refine, pk_sweep
+    from ..flutter import (
+        DerivativeSystem,
+        mode_wise_aero,
+        mode_wise_sweep,
+        pk_refine,
+        pk_sweep,
+    )
 
     if not isinstance(system, DerivativeSystem):
         raise ValueError(f"complex_mode_by_mode: system must be a DerivativeSystem, got {type(system).__name__}")
