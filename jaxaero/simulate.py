@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
-from .forces.base import AbstractForceModel, Kinematics
+from .forces.base import AbstractForceModel, Kinematics, prepare
 from .structure import AbstractStructure
 from .wind.deterministic import AbstractWind
 
@@ -142,7 +142,7 @@ class CoupledStep(eqx.Module):
     phi: Array
 
     def __init__(self, structure, model, wind, dt, divergence_limit):
-        self.structure, self.model, self.wind = structure, model, wind
+        self.structure, self.model, self.wind = structure, prepare(model), wind
         self.dt = float(dt)
         self.divergence_limit = tuple(float(v) for v in divergence_limit)
         # Precomputed once, outside the scan: first-order form ẋ = A x + G F with x = (η, η̇) and F the
@@ -291,6 +291,7 @@ def simulate_forced(
     _check_run(n_steps, save_every, dt)
     wind.check_covers(n_steps * dt)
     t0 = jnp.asarray(0.0)
+    model = prepare(model)
 
     def rhs(t, s):
         kin = motion.evaluate(t)

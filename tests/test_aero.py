@@ -496,3 +496,22 @@ def test_tabulated_admittance():
         TabulatedAdmittance(K, bad)
     with pytest.raises(ValueError, match=r"\(nK, n_forces, n_components\)"):
         TabulatedAdmittance(K, vals[:, 0])
+
+
+def test_prepared_table_is_the_same_function_with_the_same_gradients():
+    # invariant: prepare() only moves the spline-slope solve out of the call (simulators call it once)
+    from jaxaero.forces.base import prepare
+    from jaxaero.forces.corrected import CorrectedQuasiSteady, CorrectedStaticCoefficients
+
+    a = np.deg2rad(np.linspace(-10, 10, 9))
+    tab = TabulatedStaticCoefficients(a, np.stack([1 + a**2, 4 * a - 3 * a**3, 0.9 * a + a**2], axis=1))
+    model = CorrectedQuasiSteady(CorrectedStaticCoefficients(tab, 0.0, jnp.array([1.0, 0.9, 1.1])), 30.0)
+    prep = prepare(model)
+    assert prep.coefficients.base._slopes is not None and model.coefficients.base._slopes is None
+    q = jnp.linspace(-0.15, 0.15, 7)
+    assert np.allclose(prep.coefficients(q), model.coefficients(q), rtol=1e-13, atol=1e-14)
+    assert np.allclose(prep.coefficients.derivative(q), model.coefficients.derivative(q), rtol=1e-13, atol=1e-14)
+    g = lambda vals, p: jnp.sum(  # noqa: E731
+        (prepare(TabulatedStaticCoefficients(a, vals)) if p else TabulatedStaticCoefficients(a, vals))(q) ** 2
+    )
+    assert np.allclose(jax.grad(g)(tab.values, True), jax.grad(g)(tab.values, False), rtol=1e-12)

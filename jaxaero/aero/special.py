@@ -455,6 +455,7 @@ def cubic_spline_eval(
     extrapolation: str = "error",
     derivative: int = 0,
     name: str = "query",
+    slopes: Array | None = None,
 ) -> Array:
     """Evaluate the C^2 cubic spline through ``(x, y)`` (or its first derivative) at ``xq``.
 
@@ -466,6 +467,8 @@ def cubic_spline_eval(
         extrapolation: ``"error"``, ``"clamp"`` or ``"linear"`` (see ``EXTRAPOLATION_POLICIES``).
         derivative: 0 for values, 1 for ``dS/dx``.
         name: used in error messages.
+        slopes: the knot slopes ``cubic_spline_slopes(x, y.reshape(n, -1), bc_type)`` if already
+            computed (e.g. once outside a time-stepping loop); None solves them here.
 
     Returns:
         Array of shape ``Q + trail``.  Piecewise Hermite form on ``[x_i, x_{i+1}]``, ``t = xq - x_i``:
@@ -477,15 +480,15 @@ def cubic_spline_eval(
         xq = _out_of_range_check(xq, x, name)
     if derivative not in (0, 1):
         raise ValueError(f"derivative must be 0 or 1; got {derivative!r}.")
-    return _spline_eval(x, y, xq, bc_type, extrapolation, derivative)
+    return _spline_eval(x, y, xq, bc_type, extrapolation, derivative, slopes)
 
 
 @functools.partial(jax.jit, static_argnums=(3, 4, 5))
-def _spline_eval(x, y, xq, bc_type, extrapolation, derivative):
+def _spline_eval(x, y, xq, bc_type, extrapolation, derivative, slopes=None):
     trail = y.shape[1:]
     n = x.shape[0]
     y2 = y.reshape(n, -1)
-    s = cubic_spline_slopes(x, y2, bc_type)
+    s = cubic_spline_slopes(x, y2, bc_type) if slopes is None else slopes.reshape(n, -1)
     xc = jnp.clip(xq, x[0], x[-1])
     # "compare_all" is branch-free and far faster than the default binary-search loop for the small
     # tables of bridge aerodynamics (inside a scan step it avoids a nested while loop).

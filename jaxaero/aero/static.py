@@ -31,6 +31,7 @@ from jaxaero.aero.special import (
     check_table_values,
     concrete_or_none,
     cubic_spline_eval,
+    cubic_spline_slopes,
     fmt_value,
 )
 
@@ -61,6 +62,11 @@ class AbstractStaticCoefficients(eqx.Module):
         are defined everywhere; tables only on their grid unless extrapolation was allowed."""
         return jnp.ones(jnp.shape(alpha), dtype=bool)
 
+    def prepared(self) -> "AbstractStaticCoefficients":
+        """The same curve with any per-call set-up (e.g. spline slopes) done once; the simulators call
+        it outside their time loop (:func:`jaxaero.forces.base.prepare`).  Identity by default."""
+        return self
+
 
 class TabulatedStaticCoefficients(AbstractStaticCoefficients):
     """Measured static coefficients interpolated by a C^2 cubic spline in ``alpha`` (rad).
@@ -88,6 +94,7 @@ class TabulatedStaticCoefficients(AbstractStaticCoefficients):
     values: Float[Array, "n 3"]
     extrapolation: str = eqx.field(static=True, default="error")
     bc_type: str = eqx.field(static=True, default="not-a-knot")
+    _slopes: Float[Array, "n 3"] | None = None
 
     def __init__(
         self,
@@ -100,6 +107,13 @@ class TabulatedStaticCoefficients(AbstractStaticCoefficients):
         self.values = as_float_array(values)
         self.extrapolation = extrapolation
         self.bc_type = bc_type
+        self._slopes = None
+
+    def prepared(self) -> "TabulatedStaticCoefficients":
+        """A copy carrying the spline slopes, solved once here (differentiably in ``alpha`` and
+        ``values``) instead of at every call — what the simulators use inside their scan."""
+        return eqx.tree_at(lambda c: c._slopes, self, cubic_spline_slopes(self.alpha, self.values, self.bc_type),
+                           is_leaf=lambda x: x is None)
 
     def __check_init__(self):
         check_policy(self.extrapolation)
@@ -148,6 +162,7 @@ class TabulatedStaticCoefficients(AbstractStaticCoefficients):
             bc_type=self.bc_type,
             extrapolation=self._policy(alpha),
             name="alpha",
+            slopes=self._slopes,
         )
 
     def derivative(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
@@ -159,6 +174,7 @@ class TabulatedStaticCoefficients(AbstractStaticCoefficients):
             extrapolation=self._policy(alpha),
             derivative=1,
             name="alpha",
+            slopes=self._slopes,
         )
 
     def in_range(self, alpha: ArrayLike) -> Array:

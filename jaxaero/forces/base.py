@@ -106,6 +106,17 @@ class AbstractForceModel(eqx.Module):
         return new, self.forces(new, kin, wind)
 
 
+def prepare(model):
+    """``model`` with every static-coefficient curve in it replaced by its
+    :meth:`~jaxaero.aero.static.AbstractStaticCoefficients.prepared` form (e.g. spline slopes solved
+    once).  The simulators call this outside their time loop; the result is the same function of the
+    same parameters (gradients flow through the set-up)."""
+    from ..aero.static import AbstractStaticCoefficients
+
+    is_curve = lambda x: isinstance(x, AbstractStaticCoefficients)  # noqa: E731
+    return jax.tree_util.tree_map(lambda x: x.prepared() if is_curve(x) else x, model, is_leaf=is_curve)
+
+
 def _axpy(x, y, a):
     return jax.tree_util.tree_map(lambda xi, yi: xi + a * yi, x, y)
 

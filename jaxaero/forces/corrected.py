@@ -156,6 +156,9 @@ class CorrectedStaticCoefficients(AbstractStaticCoefficients):
             raise ValueError(f"CorrectedStaticCoefficients.from_derivatives: fd must have shape {g.shape + (3, 6)}, got {fd.shape}")
         return cls(base, alpha_s, correction_coefficients(fd, K, base.derivative(g)), g)
 
+    def prepared(self):
+        return eqx.tree_at(lambda c: c.base, self, self.base.prepared())
+
     def _k_at(self, alpha):
         if self.alpha_grid is None:
             return jnp.broadcast_to(self.k_star, jnp.shape(alpha) + (3,))
