@@ -10,8 +10,14 @@ R.T. Jones' 2-lag approximation reaches max |C_fit − C| = 0.0145 there).
   iterations), restricted to real stable poles so that its model class equals the Roger form
   (c0 + Σ c_n p/(p + b_n) = d + Σ r_n/(p + b_n) with d = c0 + Σ c_n, r_n = −c_n b_n), at equal order.
 
+* ``fit_theodorsen(..., norm="max")``: the minimax (Chebyshev) fit of the same model, Lawson iteratively
+  reweighted variable projection started from the least-squares fit (``*_minimax`` keys).
+
 Accuracy is the max error on a dense 3,000-point grid of the same k range.  Last line:
-``RESULT rational max_err_2lag=… max_err_4lag=… baseline_max_err_4lag=… fit_seconds=…``.
+``RESULT rational max_err_2lag=… max_err_4lag=… baseline_max_err_4lag=… fit_seconds=…
+max_err_2lag_minimax=… max_err_4lag_minimax=… fit_seconds_minimax=… baseline_seconds=…
+baseline_over_minimax_max_err_4lag=…`` (times: best of ``--repeat`` after compilation; the last key is
+the vector-fitting max error divided by the minimax one at 4 lags, > 1 when the minimax fit is better).
 
 Run:  python benchmarks/rational.py [--repeat 3]
 """
@@ -70,18 +76,20 @@ def main():
     C_dense = np.asarray(theodorsen(K_DENSE))
 
     errs, times = {}, {}
-    for n in (2, 4):
-        fit_theodorsen(n, k=K_FIT)  # compile
-        ts = []
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            fit, a, b = fit_theodorsen(n, k=K_FIT)
-            ts.append(time.perf_counter() - t0)
-        times[n] = min(ts)
-        errs[n] = float(np.max(np.abs(np.asarray(fit(1j * K_DENSE)) - C_dense)))
-        rms = float(np.sqrt(np.mean(np.abs(np.asarray(fit(1j * K_FIT)) - C_fit) ** 2)))
-        print(f"jaxaero {n} lags: poles b = {np.round(b, 5)}, a = {np.round(a, 5)}, c0 = {float(fit.coefficients[0]):.5f}, "
-              f"max err {errs[n]:.5f}, rms on fit grid {rms:.2e}, {times[n]:.3f} s, stable {fit.certificate.stable}")
+    for norm in ("l2", "max"):
+        for n in (2, 4):
+            fit_theodorsen(n, k=K_FIT, norm=norm)  # compile
+            ts = []
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                fit, a, b = fit_theodorsen(n, k=K_FIT, norm=norm)
+                ts.append(time.perf_counter() - t0)
+            times[norm, n] = min(ts)
+            errs[norm, n] = float(np.max(np.abs(np.asarray(fit(1j * K_DENSE)) - C_dense)))
+            rms = float(np.sqrt(np.mean(np.abs(np.asarray(fit(1j * K_FIT)) - C_fit) ** 2)))
+            print(f"jaxaero norm={norm} {n} lags: poles b = {np.round(b, 5)}, a = {np.round(a, 5)}, "
+                  f"c0 = {float(fit.coefficients[0]):.5f}, max err {errs[norm, n]:.5f}, rms on fit grid {rms:.2e}, "
+                  f"{times[norm, n]:.3f} s, stable {fit.certificate.stable}")
 
     ts = []
     for _ in range(args.repeat):
@@ -93,12 +101,15 @@ def main():
     Hf = d + np.sum(r[None, :] / (1j * K_FIT[:, None] - pa[None, :]), axis=1)
     base_rms = float(np.sqrt(np.mean(np.abs(Hf - C_fit) ** 2)))
     print(f"vector fitting 4 real poles: b = {np.round(np.sort(-pa), 5)}, max err {base:.5f}, rms on fit grid {base_rms:.2e}, {min(ts):.3f} s")
-    print("(variable projection minimises the rms (L2) error; vector fitting's pole relocation converges to a "
-          "nearby, not L2-optimal, set of poles that can have a smaller max error)")
+    print("(norm=l2 minimises the rms error; vector fitting's pole relocation converges to a nearby, not "
+          "L2-optimal, set of poles with a smaller max error; norm=max minimises the max error itself)")
     jones = 1 - 0.165 * 1j * K_DENSE / (1j * K_DENSE + 0.0455) - 0.335 * 1j * K_DENSE / (1j * K_DENSE + 0.3)
     print(f"R.T. Jones 2 lags (reference): max err {np.max(np.abs(jones - C_dense)):.5f}")
-    print(f"RESULT rational max_err_2lag={errs[2]:.5f} max_err_4lag={errs[4]:.5f} "
-          f"baseline_max_err_4lag={base:.5f} fit_seconds={times[4]:.3f}")
+    print(f"RESULT rational max_err_2lag={errs['l2', 2]:.5f} max_err_4lag={errs['l2', 4]:.5f} "
+          f"baseline_max_err_4lag={base:.5f} fit_seconds={times['l2', 4]:.3f} "
+          f"max_err_2lag_minimax={errs['max', 2]:.5f} max_err_4lag_minimax={errs['max', 4]:.5f} "
+          f"fit_seconds_minimax={times['max', 4]:.3f} baseline_seconds={min(ts):.4f} "
+          f"baseline_over_minimax_max_err_4lag={base / errs['max', 4]:.2f}")
 
 
 if __name__ == "__main__":

@@ -14,6 +14,18 @@ gradient descent on the projected loss (variable projection, Golub–Pereyra).  
 :func:`identification.fit.minimise` (Adam → L-BFGS); several restarts from perturbed log-spaced initial
 poles run in one ``jax.vmap`` call and the best is kept.
 
+Minimax option (``norm="max"``): the worst-case error max_{k,e} w_k |fit − Y| is minimised by Lawson's
+iteratively reweighted least squares on top of variable projection.  By convex duality,
+(min_C max_{k,e} |r_ke|)² = max_{W ≥ 0, ΣW = 1} min_C Σ W_ke |r_ke|², so for given poles the Chebyshev
+fit is the weighted least-squares fit at the worst-case weights W*, and (Danskin) the gradient of the
+squared minimax error w.r.t. the poles is the gradient of the W*-weighted projected loss.  Each Lawson
+iteration therefore (i) re-fits the poles on the W-weighted projected loss (L-BFGS, warm-started from the
+previous poles; per-entry weights, coefficients still solved exactly) and (ii) updates
+W_ke ← W_ke w_k |r_ke| / Σ (W w |r|) (W = λ w², λ the dual simplex weights); its fixed points are
+minimax-stationary in both the coefficients and the poles.  It starts from the best least-squares restart
+(fitted with weights w², the L2 analogue of max w|r|; the minimax poles lie close to the L2 ones) and
+keeps the iterate with the smallest max error.  The best Chebyshev fit equioscillates: its largest residual peaks are equal.
+
 Lags are *shared* across all entries (one set of lag states, as used in a state-space model) or
 *per term* (each entry its own poles; :meth:`RationalFit.to_rfa` then realises the union of poles with
 zero coefficients elsewhere, still an exact Roger form).
@@ -101,6 +113,29 @@ def projected_loss(x, p, Y, w, terms, shared: bool = True):
     return 0.5 * jnp.sum(w[:, None] * jnp.abs(r) ** 2) / jnp.sum(w)
 
 
+def _entry_residuals(x, p, Y, W, terms, shared):
+    """Residuals fit − Y (m, e) with per-entry weighted least-squares coefficients: W (m, e) ≥ 0, one
+    solve per entry (poles x (n,) shared or (e, n) per entry).  Returns (coefficients (nb, e), residuals)."""
+    d = jax.nn.softplus(x)
+    if shared:
+        c, r = jax.vmap(lambda ye, we: _solve(p, d, ye[:, None], we, terms), in_axes=(1, 1), out_axes=(1, 1))(Y, W)
+    else:
+        c, r = jax.vmap(lambda de, ye, we: _solve(p, de, ye[:, None], we, terms), in_axes=(0, 1, 1),
+                        out_axes=(1, 1))(d, Y, W)
+    return c[:, :, 0], r[:, :, 0]
+
+
+def _weighted_loss(x, p, Y, W, terms, shared):
+    """Projected loss with per-entry weights: ½ Σ_{k,e} W_ke |r_ke|² (the Lawson inner problem)."""
+    _, r = _entry_residuals(x, p, Y, W, terms, shared)
+    return 0.5 * jnp.sum(W * jnp.abs(r) ** 2)
+
+
+_NORMS = ("l2", "max")
+_LAWSON_INNER_STEPS = 30  # warm-started L-BFGS iterations on the poles per Lawson iteration
+_LAWSON_FLOOR = 1e-12  # smallest Lawson weight relative to the largest
+
+
 class StabilityCertificate(eqx.Module):
     """Stability of the lag-state realisation: ``stable`` iff all poles d_n > 0 (the lag-state matrix
     −(U/B) diag(d) is then Hurwitz for every U > 0).  ``min_pole``; ``min_separation`` the smallest
@@ -123,8 +158,11 @@ class RationalFit(eqx.Module):
         shared: whether the poles are shared by all entries.
         K, data, weights: the data fitted (data complex (m, *shape)).
         residuals: complex fit − data at the data points, (m, *shape).
-        loss: final projected loss; restart_losses: (n_restarts,) of every restart.
+        loss: final projected loss (``norm="l2"``) or max_k w_k |r_k| (``norm="max"``), both in units of
+            the data's weighted RMS; restart_losses: (n_restarts,) of every restart (for ``norm="max"``
+            the max error of each least-squares restart, the Lawson iteration starting from the best).
         certificate: :class:`StabilityCertificate`.
+        norm: the error norm minimised, ``"l2"`` (weighted least squares) or ``"max"`` (minimax).
     """
 
     terms: tuple = eqx.field(static=True)
@@ -138,6 +176,7 @@ class RationalFit(eqx.Module):
     loss: Array
     restart_losses: Array
     certificate: StabilityCertificate
+    norm: str = eqx.field(static=True, default="l2")
 
     @property
     def n_lags(self) -> int:
@@ -228,6 +267,8 @@ def fit_rational(
     lbfgs_steps: int = 0,
     learning_rate: float = 0.05,
     pole_floor: float | None = None,
+    norm: str = "l2",
+    minimax_iterations: int = 60,
 ) -> RationalFit:
     """Fit ``H(iK) ≈ Σ_j C_j (iK)^j + Σ_n C_n iK/(iK + d_n)`` by variable projection.
 
@@ -236,7 +277,9 @@ def fit_rational(
         H: complex data (m, *shape).
         n_lags: number of lag poles.
         terms: polynomial powers of p kept (Roger: (0, 1, 2); Theodorsen/admittance: (0,)).
-        weights: (m,) non-negative weights over K (default uniform).
+        weights: (m,) non-negative weights over K (default uniform): Σ w |r|² for ``norm="l2"``,
+            max w |r| for ``norm="max"`` (e.g. w = 1/K² targets the FD error K⁻²|ΔQ| in the minimax
+            fit, w = 1/K⁴ in the least-squares one).
         shared: one set of poles for all entries (True) or per entry (False).
         init_poles: (n,) initial poles (default :func:`initial_poles`); restarts perturb them.
         n_restarts: restarts (vmapped): the first from the initial poles, the others log-normally
@@ -247,6 +290,13 @@ def fit_rational(
             fraction of the compile time; pass ``lbfgs_steps`` > 0 to polish to a tight gradient.
         pole_floor: a fitted pole at or below this (default 1e-6 min K) raises ValueError (poles driven
             to zero: a lag degenerating into a constant, the order is too high for the data).
+        norm: ``"l2"`` (default): weighted least squares Σ_k w_k Σ_e |fit − H|².  ``"max"``: minimax
+            (Chebyshev) fit of the worst-case error max_{k,e} w_k |fit − H| (weights then scale the
+            error; zero weights exclude points) by Lawson iteratively reweighted variable projection
+            started from the least-squares restarts (module docstring).  Same model, same stability
+            certificate; typically a smaller max error and a larger RMS error than ``"l2"``.
+        minimax_iterations: Lawson iterations of ``norm="max"`` (each a warm-started L-BFGS pole
+            re-fit); the iterate with the smallest max error is returned.
 
     Returns:
         :class:`RationalFit` (poles ascending).
@@ -255,6 +305,14 @@ def fit_rational(
     K, H, w, init = _check_inputs(K, H, weights, n_lags, terms, init_poles)
     if n_restarts < 1:
         raise ValueError(f"fit_rational: n_restarts must be >= 1, got {n_restarts}")
+    if not isinstance(norm, str) or norm not in _NORMS:
+        raise ValueError(f"fit_rational: norm must be one of {_NORMS}, got norm={norm!r}")
+    if norm == "max" and (not isinstance(minimax_iterations, (int, np.integer)) or minimax_iterations < 1):
+        raise ValueError(f"fit_rational: minimax_iterations must be an integer >= 1, got {minimax_iterations!r}")
+    user_w = jnp.asarray(w)
+    if norm == "max":
+        # the least-squares start minimises Σ (w |r|)², the L2 analogue of the weighted max norm max w |r|
+        w = w**2
     shape = H.shape[1:]
     Y = jnp.asarray(H.reshape(K.size, -1), dtype=complex)
     e = Y.shape[1]
@@ -277,13 +335,35 @@ def fit_rational(
     xs, losses = _run_restarts(x0, p, Yn, wj, terms, shared, int(steps), int(lbfgs_steps), float(learning_rate))
     losses = jnp.where(jnp.isfinite(losses), losses, jnp.inf)
     best = int(jnp.argmin(losses))
+    if norm == "max":
+        # Chebyshev weights per (k, e): the user weights scale the error; points with w = 0 drop out.
+        # Lawson from the best least-squares restart (the minimax poles lie close to the L2 ones);
+        # restart_losses become the max errors of the least-squares restarts, loss the minimax error.
+        U = jnp.broadcast_to(user_w[:, None], Yn.shape)
+        losses = _restart_max_errors(xs, p, Yn, U, terms, shared)
+        xs, Ws, mm = _run_lawson(xs[best:best + 1], p, Yn, U, terms, shared, int(minimax_iterations))
+        if not bool(jnp.isfinite(mm[0])):
+            raise ValueError("fit_rational: the minimax (Lawson) iteration failed (non-finite error)")
+        best = 0
+        mm_loss = mm[0]
     d = np.asarray(jax.nn.softplus(xs[best]))
     floor = 1e-6 * float(np.min(K)) if pole_floor is None else float(pole_floor)
     if not np.all(np.isfinite(d)) or np.any(d <= floor):
         raise ValueError(
             f"fit_rational: poles driven non-positive (d = {d}, floor {floor:g}); reduce n_lags or add data"
         )
-    if shared:
+    if norm == "max":
+        # coefficients: the weighted least squares at the Lawson weights of the best iterate (= its
+        # Chebyshev coefficients); sort the poles with their weights unaffected (weights are per entry)
+        d = np.sort(d, axis=-1)
+        xb = jnp.asarray(_softplus_inv(d))
+        c, r = _entry_residuals(xb, p, Yn, Ws[best], terms, shared)
+        c, r = c * ynorm, r * ynorm
+        if shared:
+            conds = [_cond(_basis(p, jnp.asarray(d), terms), w)]
+        else:
+            conds = [_cond(_basis(p, jnp.asarray(d[k]), terms), w) for k in range(e)]
+    elif shared:
         d = np.sort(d)
         c, r = _solve(p, jnp.asarray(d), Y, wj, terms)
         Phi = _basis(p, jnp.asarray(d), terms)
@@ -305,11 +385,12 @@ def fit_rational(
         shared=shared,
         K=jnp.asarray(K),
         data=jnp.asarray(H, dtype=complex),
-        weights=wj,
+        weights=user_w,
         residuals=jnp.asarray(r).reshape(H.shape),
-        loss=losses[best],
+        loss=mm_loss if norm == "max" else losses[best],
         restart_losses=losses,
         certificate=cert,
+        norm=norm,
     )
 
 
@@ -333,6 +414,62 @@ def _restarts_impl(x0, p, Y, w, terms, shared, steps, lbfgs_steps, learning_rate
 
 def _run_restarts(x0, p, Y, w, terms, shared, steps, lbfgs_steps, learning_rate):
     return _restarts_impl(x0, p, Y, w, terms, shared, steps, lbfgs_steps, learning_rate)
+
+
+@eqx.filter_jit
+def _lawson_impl(x0, p, Y, U, terms, shared, iterations):
+    """Lawson iterations from each restart x0 (r, ...): returns the best iterate's poles, its weights
+    (r, m, e) and its max error max U|r| (r,)."""
+
+    def one(x):
+        def body(carry, _):
+            x, W, xb, Wb, eb = carry
+            # pole re-fit on the W-weighted projected loss, scaled to O(1) by the current max error
+            res = minimise(
+                _weighted_loss,
+                x,
+                args=(p, Y, W, terms, shared),
+                steps=0,
+                lbfgs_steps=_LAWSON_INNER_STEPS,
+                gtol=1e-10,
+                ftol=1e-13,
+            )
+            xn = jnp.where(jnp.all(jnp.isfinite(res.params)), res.params, x)
+            _, r = _entry_residuals(xn, p, Y, W, terms, shared)
+            a = U * jnp.abs(r)
+            err = jnp.max(a)
+            ok = jnp.isfinite(err)
+            better = ok & (err < eb)
+            xb, Wb, eb = jnp.where(better, xn, xb), jnp.where(better, W, Wb), jnp.where(better, err, eb)
+            # Lawson update, normalised so that the next inner loss is O(1)
+            Wn = W * a / jnp.maximum(err, 1e-300)
+            # floor (relative 1e-12, only where U > 0): keeps every entry's solve non-singular, e.g. an
+            # all-zero entry fitted exactly (r = 0 would zero its weights); negligible at the fixed point
+            Wn = jnp.where(U > 0, jnp.maximum(Wn, _LAWSON_FLOOR * jnp.max(Wn)), 0.0)
+            Wn = Wn / (jnp.sum(Wn) * jnp.maximum(err, 1e-300) ** 2)
+            Wn = jnp.where(ok & jnp.all(jnp.isfinite(Wn)), Wn, W)
+            return (jnp.where(ok, xn, x), Wn, xb, Wb, eb), err
+
+        # initial weights: those of the least-squares start (U², uniform dual weights), scaled as in the loop
+        _, r0 = _entry_residuals(x, p, Y, U**2, terms, shared)
+        e0 = jnp.max(U * jnp.abs(r0))
+        W0 = U**2 / (jnp.sum(U**2) * e0**2)
+        carry = (x, W0, x, W0, e0)
+        (_, _, xb, Wb, eb), _ = jax.lax.scan(body, carry, None, length=iterations)
+        return xb, Wb, eb
+
+    return jax.vmap(one)(x0)
+
+
+@eqx.filter_jit
+def _restart_max_errors(xs, p, Y, U, terms, shared):
+    """max U|r| of each least-squares restart (coefficients with their weights U²)."""
+    e = jax.vmap(lambda x: jnp.max(U * jnp.abs(_entry_residuals(x, p, Y, U**2, terms, shared)[1])))(xs)
+    return jnp.where(jnp.isfinite(e), e, jnp.inf)
+
+
+def _run_lawson(x0, p, Y, U, terms, shared, iterations):
+    return _lawson_impl(x0, p, Y, U, terms, shared, iterations)
 
 
 def _cond(Phi, w):

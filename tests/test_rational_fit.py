@@ -137,3 +137,81 @@ def test_poles_below_floor_raise():
     p = 1j * K
     with pytest.raises(ValueError, match="poles driven non-positive"):
         fit_rational(K, 0.5 + p / (p + 0.1), 1, terms=(0,), n_restarts=2, pole_floor=0.5)
+
+
+def _vector_fitting_max_err(k, n):
+    """Max error (dense grid) of the small real-pole vector-fitting baseline of benchmarks/rational.py at
+    equal order, on the same fit grid (loaded from its file: benchmarks/ is not a package)."""
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "rational.py"
+    spec = importlib.util.spec_from_file_location("_bench_rational", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    a, r, d = mod.vector_fit_real(1j * k, np.asarray(theodorsen(k)), n)
+    H = d + np.sum(r[None, :] / (1j * K_DENSE[:, None] - a[None, :]), axis=1)
+    return float(np.max(np.abs(H - np.asarray(theodorsen(K_DENSE)))))
+
+
+def _peaks(a):
+    """Local maxima of |residual| along K (end points included), descending, relative to the largest."""
+    a = np.asarray(a)
+    left = np.concatenate([[True], a[1:] >= a[:-1]])
+    right = np.concatenate([a[:-1] >= a[1:], [True]])
+    pk = np.sort(a[left & right])[::-1]
+    return pk / pk[0]
+
+
+def test_minimax_theodorsen_beats_least_squares_and_vector_fitting():
+    # 4 lags: the minimax fit's max error is below the least-squares fit's (same model, same data) and
+    # below the real-pole vector-fitting baseline at equal order (benchmarks/rational.py; 0.00085 on the
+    # benchmark's 400-point grid, computed here on this grid).  Measured: L2 0.00109, VF 0.00084, max 0.00049.
+    k = np.geomspace(0.01, 10.0, 200)
+    ls, _, _ = fit_theodorsen(4, k=k, n_restarts=2)
+    mm, _, b = fit_theodorsen(4, k=k, n_restarts=2, norm="max")
+    err_ls, err_mm = _theodorsen_err(ls), _theodorsen_err(mm)
+    assert err_mm <= err_ls
+    assert err_mm <= min(_vector_fitting_max_err(k, 4), 0.00085)
+    assert mm.norm == "max" and ls.norm == "l2"
+    assert mm.certificate.stable and mm.certificate.min_pole > 0 and np.all(np.diff(b) > 0)
+    # invariant: the minimax fit trades RMS for max error (least squares has the smallest RMS)
+    def rms(f):
+        return float(np.sqrt(np.mean(np.abs(np.asarray(f.residuals)) ** 2)))
+
+    assert rms(mm) >= rms(ls)
+    # invariant: loss is the max error in units of the data RMS, restart losses those of the L2 restarts
+    ynorm = float(np.sqrt(np.mean(np.abs(np.asarray(theodorsen(k))) ** 2)))
+    assert abs(float(mm.loss) * ynorm - mm.max_error) < 1e-12
+    assert float(mm.loss) < float(np.min(mm.restart_losses))
+    # equioscillation (best Chebyshev approximation): the n_lags + 1 largest residual peaks are equal to
+    # 10 % (measured: 6 peaks within 0.7 %), unlike the least-squares fit's (second peak ≈ 0.5 of the first)
+    assert np.all(_peaks(np.abs(np.asarray(mm.residuals)))[:5] >= 0.9)
+    assert _peaks(np.abs(np.asarray(ls.residuals)))[1] < 0.7
+
+
+def test_minimax_theodorsen_two_lags_beats_jones():
+    # REFERENCE_CASES: Jones' 2 lags reach 0.0145 on k ∈ [0.01, 10]; the minimax 2-lag fit (measured
+    # 0.0068) is well below it and below the least-squares one (0.0109); its 3 largest peaks equioscillate.
+    # Shared poles with a second, all-zero entry (an unmeasured FD row): it is fitted exactly (r = 0) and
+    # must neither break the per-entry Lawson weights nor change the Theodorsen entry's fit.
+    k = np.geomspace(0.01, 10.0, 200)
+    ls, _, _ = fit_theodorsen(2, k=k, n_restarts=2)
+    C = np.asarray(theodorsen(k))
+    mm = fit_rational(k, np.stack([C, np.zeros_like(C)], axis=-1), 2, terms=(0,), n_restarts=2, norm="max")
+    err = float(np.max(np.abs(np.asarray(mm(1j * K_DENSE))[:, 0] - np.asarray(theodorsen(K_DENSE)))))
+    assert err <= min(_theodorsen_err(ls), 0.0075)
+    assert np.all(_peaks(np.abs(np.asarray(mm.residuals[:, 0])))[:3] >= 0.9)
+    assert np.allclose(np.asarray(mm.coefficients[:, 1]), 0.0) and np.allclose(np.asarray(mm.residuals[:, 1]), 0.0)
+    assert mm.certificate.stable and mm.data.shape == (200, 2)
+
+
+def test_minimax_bad_input():
+    K = np.geomspace(0.1, 2.0, 5)
+    H = np.ones(5, complex)
+    with pytest.raises(ValueError, match=r"norm must be one of .*got norm='linf'"):
+        fit_rational(K, H, 1, terms=(0,), norm="linf")
+    with pytest.raises(ValueError, match="norm"):
+        fit_theodorsen(2, norm=None)
+    with pytest.raises(ValueError, match="minimax_iterations"):
+        fit_rational(K, H, 1, terms=(0,), norm="max", minimax_iterations=0)
