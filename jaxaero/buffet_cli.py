@@ -20,7 +20,7 @@ def add_subparser(subparsers):
     p.add_argument("case", help="embedded case name or path to a case .toml")
     p.add_argument("--samples", type=int, default=32, help="ensemble members per speed (0: frequency domain only)")
     p.add_argument("--speeds", type=float, nargs="+", required=True, help="mean wind speeds (m/s)")
-    p.add_argument("--model", default=None, help="force model (ST, LST, QS, LQS; default the case's)")
+    p.add_argument("--model", default=None, help="force model (ST, LST, QS, LQS, LU; default the case's)")
     p.add_argument("--duration", type=float, default=600.0, help="record length after the transient (s)")
     p.add_argument("--transient", type=float, default=60.0, help="discarded start-up (s)")
     p.add_argument("--dt", type=float, default=0.05, help="time step (s)")

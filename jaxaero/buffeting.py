@@ -44,7 +44,7 @@ from jaxtyping import Array, Complex, Float
 from ._validate import check_positive
 from .aero.admittance import TabulatedAdmittance, davenport_admittance_squared, sears
 from .aero.derivatives import AbstractFlutterDerivatives
-from .aero.rational import fd_to_matrices
+from .aero.rational import RationalFlutterDerivatives, RationalFunctionApproximation, fd_to_matrices
 from .forces.base import AbstractForceModel, linearise
 from .structure import AbstractStructure
 from .wind.coherence import AbstractCoherence, node_positions
@@ -232,7 +232,8 @@ class BuffetingAerodynamics(eqx.Module):
         B: chord (m), for the reduced frequency of the admittance.
         admittance: :class:`AbstractAdmittance` (default unit).
         self_excited: :class:`AbstractSelfExcited`; default ``LinearisedSelfExcited(model)`` (the model's
-            own motion terms; zero for ST/LST).
+            own motion terms; zero for ST/LST), or, for a model with lag states (an LU model, which
+            carries its RFA), the flutter derivatives of that RFA (exact for harmonic motion).
     """
 
     model: AbstractForceModel
@@ -246,7 +247,13 @@ class BuffetingAerodynamics(eqx.Module):
         self.model = model
         self.B = jnp.asarray(B, dtype=float)
         self.admittance = UnitAdmittance() if admittance is None else admittance
-        self.self_excited = LinearisedSelfExcited(model) if self_excited is None else self_excited
+        if self_excited is None:
+            rfa = getattr(model, "rfa", None)
+            if isinstance(rfa, RationalFunctionApproximation):  # lag states: not memoryless
+                self_excited = FlutterDerivativeSelfExcited(RationalFlutterDerivatives(rfa), model.B, model.rho)
+            else:
+                self_excited = LinearisedSelfExcited(model)
+        self.self_excited = self_excited
 
     def __check_init__(self):
         check_positive("B", self.B, "BuffetingAerodynamics.")

@@ -67,7 +67,7 @@ def _cmd_cases(args) -> int:
 def _register_simulate(sub):
     p = sub.add_parser("simulate", help="coupled time-domain run of a case")
     p.add_argument("case", help="embedded case name or path to a case .toml file")
-    p.add_argument("--model", default=None, help="force model: ST, LST, QS or LQS (default: the case's)")
+    p.add_argument("--model", default=None, help="force model: ST, LST, QS, LQS or LU (default: the case's)")
     p.add_argument("--U", type=float, default=None, help="mean wind speed in m/s (default: the case's)")
     p.add_argument("--duration", type=float, default=None, help="duration in s (default: the case's)")
     p.add_argument("--dt", type=float, default=None, help="time step in s (default: the case's)")

@@ -265,6 +265,13 @@ class QuasiSteadySystem(AbstractStateSpaceSystem):
     structure: AbstractStructure
     model: AbstractForceModel
 
+    def __check_init__(self):
+        if isinstance(getattr(self.model, "rfa", None), RationalFunctionApproximation):
+            raise ValueError(
+                f"QuasiSteadySystem: {type(self.model).__name__} has RFA lag states, which a memoryless "
+                "linearisation would drop; use model.flutter_system(structure) (a RationalSystem)"
+            )
+
     @property
     def n_states(self):
         return 2 * self.n_modes

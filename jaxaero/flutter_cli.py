@@ -48,7 +48,10 @@ def _system(case, method):
             raise ValueError(f"case {case.name!r} has no flutter derivatives: use --method state-space")
         return fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)
     if method == "state-space":
-        return fl.QuasiSteadySystem(case.structure, case.force_model())
+        model = case.force_model()
+        if hasattr(model, "flutter_system"):  # LU: the RFA lag-state system
+            return model.flutter_system(case.structure)
+        return fl.QuasiSteadySystem(case.structure, model)
     if method == "rfa":
         from .aero.derivatives import FlatPlateDerivatives
         from .aero.rational import flat_plate_jones

@@ -67,7 +67,14 @@ strictly increasing; ``extrapolation``, ``bc_type`` as above.  Values are conver
 canonical scanlan-up convention on read.
 
 ``[model]`` (optional) — ``name`` = ``"ST"`` | ``"LST"`` | ``"QS"`` | ``"LQS"`` (default ``"QS"``, K17
-eqs. 2–6); ``aero_centre = [m_D, m_L, m_M]`` in chords downstream of the rotation axis (default 0).
+eqs. 2–6) or ``"LU"``; ``aero_centre = [m_D, m_L, m_M]`` in chords downstream of the rotation axis
+(default 0; quasi-steady family only, an error for LU).  ``"LU"`` (linear unsteady, K17 eqs. 7–8, M25 eqs. 5–8) needs
+``[aero.flutter_derivatives]``: a Roger RFA with ``n_lags`` shared lag poles (integer ≥ 1, default 3;
+key valid only for LU) is fitted by variable projection
+(:func:`identification.rational.fit_flutter_derivatives`) to the FDs over the table's K range (a
+flat plate: K ∈ [0.05, 5]) when the force model is first built, and the model is
+:class:`jaxaero.forces.unsteady.LinearUnsteady` (self-excited forces through lag states, LQS
+buffeting and static forces from ``[aero.static]`` at ``alpha0_deg``, unit admittance).
 
 ``[wind]`` (optional; default steady wind with the speed given at run time) — ``U`` mean speed in m/s
 (required), ``kind`` is one of:
@@ -146,7 +153,9 @@ STRUCTURE_KINDS = ("section", "modal", "matrix", "typical-section")
 STATIC_KINDS = ("table", "polynomial", "linear")
 FD_KINDS = ("flat-plate", "table")
 WIND_KINDS = ("steady", "harmonic", "timeseries")
-MODEL_NAMES = ("ST", "LST", "QS", "LQS")
+MODEL_NAMES = ("ST", "LST", "QS", "LQS", "LU")
+LU_DEFAULT_LAGS = 3
+LU_FLAT_PLATE_K = (0.05, 5.0)  # K range of the RFA fit for flat-plate FDs (no table)
 TOP_LEVEL = ("case", "deck", "structure", "aero", "model", "wind", "simulation")
 RESULT_QUANTITIES = ("y", "z", "theta")
 
@@ -490,9 +499,9 @@ class Case:
     (mean incidence, rad); ``structure`` (a :class:`jaxaero.structure.AbstractStructure`);
     ``static_coefficients`` (:class:`jaxaero.aero.static.AbstractStaticCoefficients`);
     ``flutter_derivatives`` (:class:`jaxaero.aero.derivatives.AbstractFlutterDerivatives` or None);
-    ``model_name`` ("ST" | "LST" | "QS" | "LQS"); ``aero_centre`` (m_D, m_L, m_M) in chords;
+    ``model_name`` ("ST" | "LST" | "QS" | "LQS" | "LU"); ``aero_centre`` (m_D, m_L, m_M) in chords;
     ``wind_spec`` (:class:`WindSpec` or None); ``simulation`` (:class:`SimulationSpec` or None);
-    ``path`` (the TOML file).
+    ``path`` (the TOML file); ``n_lags`` (lag poles of the LU model's RFA, default 3).
     """
 
     name: str
@@ -509,6 +518,8 @@ class Case:
     wind_spec: WindSpec | None
     simulation: SimulationSpec | None
     path: pathlib.Path | None
+    n_lags: int = LU_DEFAULT_LAGS
+    _cache: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @property
     def alpha0_deg(self) -> float:
@@ -520,12 +531,52 @@ class Case:
         return None if self.wind_spec is None else self.wind_spec.U
 
     def force_model(self, name: str | None = None):
-        """The quasi-steady-family force model ``name`` (default: the case's) built from the case's
-        static coefficients, B, ρ, α0 and aerodynamic centre (:func:`jaxaero.forces.quasi_steady.make_model`)."""
+        """The force model ``name`` (default: the case's).  ST/LST/QS/LQS: built from the case's static
+        coefficients, B, ρ, α0 and aerodynamic centre (:func:`jaxaero.forces.quasi_steady.make_model`).
+        LU: :class:`jaxaero.forces.unsteady.LinearUnsteady` with the RFA of :meth:`rational_fit`
+        (self-excited forces) and the static coefficients at α0 (static + LQS buffeting forces)."""
+        name = (name or self.model_name).upper()
+        if name == "LU":
+            from .forces.unsteady import LinearUnsteady
+
+            return LinearUnsteady(self.rational_fit().to_rfa(), self.B, self.rho,
+                                  coefficients=self.static_coefficients, alpha0=self.alpha0)
         from .forces.quasi_steady import make_model
 
-        return make_model(name or self.model_name, self.static_coefficients, self.B, rho=self.rho,
+        return make_model(name, self.static_coefficients, self.B, rho=self.rho,
                           alpha0=self.alpha0, aero_centre=self.aero_centre)
+
+    def rfa_K(self) -> np.ndarray:
+        """Reduced frequencies K = Bω/U at which the LU model's RFA is fitted: the knots of a tabulated
+        FD set (its K range), else 60 log-spaced points in ``LU_FLAT_PLATE_K``."""
+        from .aero.derivatives import TabulatedFlutterDerivatives
+
+        fd = self.flutter_derivatives
+        if isinstance(fd, TabulatedFlutterDerivatives):
+            return np.asarray(fd.K, dtype=float)
+        return np.geomspace(*LU_FLAT_PLATE_K, 60)
+
+    def rational_fit(self, n_lags: int | None = None, **kwargs):
+        """Roger RFA (``n_lags`` shared lag poles, default the case's ``n_lags``) fitted to the case's
+        flutter derivatives at :meth:`rfa_K` by variable projection
+        (:func:`identification.rational.fit_flutter_derivatives`; ``kwargs`` passed on).  Returns the
+        :class:`identification.rational.RationalFit` (``.to_rfa()`` gives the RFA); cached per
+        (n_lags, kwargs)."""
+        n_lags = self.n_lags if n_lags is None else n_lags
+        if isinstance(n_lags, bool) or not isinstance(n_lags, (int, np.integer)) or n_lags < 1:
+            raise ValueError(f"case {self.name!r}: n_lags = {n_lags!r}: must be an integer >= 1")
+        if self.flutter_derivatives is None:
+            where = self.path.name if self.path is not None else f"case {self.name!r}"
+            raise ValueError(f"{where}: [model] name = 'LU': the LU model needs flutter derivatives; add an "
+                             "[aero.flutter_derivatives] section (its Roger RFA is fitted to them)")
+        key = (int(n_lags), tuple(sorted((k, repr(v)) for k, v in kwargs.items())))
+        if key not in self._cache:
+            from identification.rational import fit_flutter_derivatives
+
+            K = self.rfa_K()
+            fd = np.asarray(self.flutter_derivatives(K), dtype=float)
+            self._cache[key] = fit_flutter_derivatives(K, fd, int(n_lags), **kwargs)
+        return self._cache[key]
 
     def wind(self, U=None):
         """The case's wind at mean speed ``U`` (default: the case's).  A case without [wind] gives a
@@ -668,17 +719,25 @@ def _load_file(path: pathlib.Path) -> Case:
     if model_name.upper() not in MODEL_NAMES:
         sec.fail("name", model_name, f"unknown model; valid: {', '.join(map(repr, MODEL_NAMES))}")
     model_name = model_name.upper()
-    ac = sec.numbers("aero_centre", default=None, length=3)
+    ac = sec.numbers("aero_centre", default=None, length=3) if model_name != "LU" else None
     aero_centre = (0.0, 0.0, 0.0) if ac is None else tuple(float(x) for x in ac)
-    sec.finish()
+    n_lags = LU_DEFAULT_LAGS
+    if model_name == "LU":
+        n_lags = sec.integer("n_lags", default=LU_DEFAULT_LAGS, minimum=1)
+        if fd is None:
+            sec.fail("name", "LU", "the LU model needs flutter derivatives: add an [aero.flutter_derivatives] "
+                     "section (its Roger RFA is fitted to them)")
+    sec.finish(f" for name = {model_name!r}")
 
     wind = _load_wind(file, base, data["wind"]) if "wind" in data else None
     sim = _load_simulation(file, data["simulation"], structure.n_modes) if "simulation" in data else None
 
     case = Case(name, description, source, B, rho, math.radians(alpha0_deg), structure, static, fd,
-                model_name, aero_centre, wind, sim, path)
-    # build the force model once so that its own validation runs with the file name attached
-    _wrap(file, "model", case.force_model)
+                model_name, aero_centre, wind, sim, path, n_lags=n_lags)
+    # build the force model once so that its own validation runs with the file name attached (LU: its
+    # RFA is fitted lazily, on the first force_model("LU") call, so loading stays fast)
+    if model_name != "LU":
+        _wrap(file, "model", case.force_model)
     return case
 
 
