@@ -13,6 +13,11 @@ The loops are checked against jaxaero (same trajectory to 1e-8 relative) before 
 Last line: ``RESULT simulate speedup_vs_numpy=… ratio_vs_numba=… jax_steps_per_s=… …``.
 
 Run:  python benchmarks/simulate.py [--duration 600]
+
+Timings are the best of several repetitions (jaxaero and numba alike).  On the 2-core CI VM they still
+drift by up to ±30 % between runs minutes apart (jaxaero 0.30–0.48 M steps/s, numba 0.65–1.07 M measured
+on one afternoon), so compare ratios from one run; pinning to one core (``taskset -c 1``) narrows the
+spread within a run.
 """
 
 from __future__ import annotations
@@ -131,12 +136,14 @@ def main():
     res = simulate(structure, model, wind, dt=DT, n_steps=n)
     res.q.block_until_ready()
     t_compile = time.perf_counter() - t0
-    reps = 3
-    t0 = time.perf_counter()
+    reps = 5
+    times = []
     for _ in range(reps):
+        t0 = time.perf_counter()
         res = simulate(structure, model, wind, dt=DT, n_steps=n)
         res.q.block_until_ready()
-    t_jax = (time.perf_counter() - t0) / reps
+        times.append(time.perf_counter() - t0)
+    t_jax = min(times)
     jax_sps = n / t_jax
     q_jax = np.asarray(res.q[:, 0, :])
 
@@ -169,9 +176,11 @@ def main():
         rhs_nb = numba.njit(cache=False)(qs_rhs)
         loop_nb = numba.njit(cache=False)(loop)
         loop_nb(10, *params, rhs_nb)  # compile
-        t0 = time.perf_counter()
-        q_nb = loop_nb(n, *params, rhs_nb)
-        t_nb = time.perf_counter() - t0
+        t_nb = math.inf
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            q_nb = loop_nb(n, *params, rhs_nb)
+            t_nb = min(t_nb, time.perf_counter() - t0)
         nb_sps = n / t_nb
         err_nb = np.max(np.abs(q_nb - q_jax)) / np.max(np.abs(q_jax))
         assert err_nb < 1e-8, f"numba loop disagrees with jaxaero: {err_nb}"

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from .forces.base import AbstractForceModel, Kinematics, prepare
-from .structure import AbstractStructure
+from .structure import AbstractStructure, ModalStructure
 from .wind.deterministic import AbstractWind
 
 #: Status codes of a run.
@@ -140,6 +140,8 @@ class CoupledStep(eqx.Module):
     A: Array
     G: Array
     phi: Array
+    stiffness_diag: Array | None  # ω² and 2ζω of a modal (diagonal) structure, else None
+    damping_diag: Array | None
 
     def __init__(self, structure, model, wind, dt, divergence_limit):
         self.structure, self.model, self.wind = structure, prepare(model), wind
@@ -152,6 +154,11 @@ class CoupledStep(eqx.Module):
         Minv = jnp.linalg.inv(structure.mass_matrix())
         self.phi = structure.mode_shapes.reshape(n_nodes * 3, n_modes)
         self.G = Minv @ (self.phi * jnp.repeat(structure.weights, 3)[:, None]).T  # (modes, 3·nodes)
+        if isinstance(structure, ModalStructure):  # diagonal M, C, K: η̈ = −ω²η − 2ζωη̇ + G F, no matvec
+            self.stiffness_diag = structure.omega**2
+            self.damping_diag = 2 * structure.damping_ratio * structure.omega
+        else:
+            self.stiffness_diag = self.damping_diag = None
 
     def _parts(self):
         structure, n_modes, n_nodes = self.structure, self.structure.n_modes, self.structure.n_nodes
@@ -173,8 +180,11 @@ class CoupledStep(eqx.Module):
             kin = kinematics(eta, eta_dot, acc)
             w = sample(t)
             F = self.model.forces(s, kin, w)
-            xdot = _matvec(A, jnp.concatenate([eta, eta_dot]))
-            eta_ddot = xdot[n_modes:] + _matvec(G, F.reshape(-1))
+            if self.stiffness_diag is not None:
+                free = -self.stiffness_diag * eta - self.damping_diag * eta_dot
+            else:
+                free = _matvec(A, jnp.concatenate([eta, eta_dot]))[n_modes:]
+            eta_ddot = free + _matvec(G, F.reshape(-1))
             return (eta_dot, eta_ddot, self.model.state_derivative(s, kin, w)), F, eta_ddot
 
         return dtype, phi, kinematics, sample, rhs
