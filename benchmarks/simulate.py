@@ -145,12 +145,24 @@ def main():
         times.append(time.perf_counter() - t0)
     t_jax = min(times)
     jax_sps = n / t_jax
+    res4 = simulate(structure, model, wind, dt=DT, n_steps=n, unroll=4)  # compile
+    res4.q.block_until_ready()
+    t4 = math.inf
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        res4 = simulate(structure, model, wind, dt=DT, n_steps=n, unroll=4)
+        res4.q.block_until_ready()
+        t4 = min(t4, time.perf_counter() - t0)
+    assert np.max(np.abs(np.asarray(res4.q) - np.asarray(res.q))) <= 1e-12 * np.max(np.abs(np.asarray(res.q)))
     q_jax = np.asarray(res.q[:, 0, :])
 
-    def timed_loop(rhs):
-        t0 = time.perf_counter()
-        q = loop(n_np, *params, rhs)
-        sps = n_np / (time.perf_counter() - t0)
+    def timed_loop(rhs, reps=3):
+        best = math.inf
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            q = loop(n_np, *params, rhs)
+            best = min(best, time.perf_counter() - t0)
+        sps = n_np / best
         err = np.max(np.abs(q - q_jax[:n_np])) / np.max(np.abs(q_jax[:n_np]))
         assert err < 1e-8, f"loop {rhs.__name__} disagrees with jaxaero: {err}"
         return sps, err
@@ -160,13 +172,14 @@ def main():
 
     print(f"coupled 3-DOF QS, dt={DT} s: jaxaero {n} steps in {t_jax:.3f} s ({jax_sps:,.0f} steps/s; "
           f"compile {t_compile:.2f} s)")
+    print(f"  with unroll=4: {n / t4:,.0f} steps/s")
     print(f"NumPy step loop (vectorised per step): {np_sps:,.0f} steps/s; max rel. diff {err:.1e}")
     print(f"Python scalar step loop (math module, the numba source): {py_sps:,.0f} steps/s")
     speedup = jax_sps / np_sps
     result = (
         f"RESULT simulate speedup_vs_numpy={speedup:.1f} speedup_vs_python_scalar={jax_sps / py_sps:.1f} "
         f"jax_steps_per_s={jax_sps:.0f} numpy_steps_per_s={np_sps:.0f} jax_seconds={t_jax:.4f} "
-        f"compile_seconds={t_compile:.2f}"
+        f"compile_seconds={t_compile:.2f} jax_steps_per_s_unroll4={n / t4:.0f}"
     )
     try:
         import numba
@@ -186,7 +199,8 @@ def main():
         assert err_nb < 1e-8, f"numba loop disagrees with jaxaero: {err_nb}"
         ratio = t_jax / t_nb
         print(f"numba loop: {n} steps in {t_nb:.3f} s ({nb_sps:,.0f} steps/s); jaxaero time / numba time = {ratio:.2f}")
-        result += f" ratio_vs_numba={ratio:.2f} numba_steps_per_s={nb_sps:.0f}"
+        result += (f" ratio_vs_numba={ratio:.2f} ratio_vs_numba_unroll4={t4 / t_nb:.2f}"
+                   f" numba_steps_per_s={nb_sps:.0f}")
     print(f"speed-up of jaxaero over the NumPy loop: {speedup:.0f}x")
     print(result)
 

@@ -87,6 +87,24 @@ def test_vmap_over_wind_speeds_equals_loop():
         np.testing.assert_allclose(batched[i], run(U), rtol=1e-12, atol=1e-15)
 
 
+def test_unrolled_loop_gives_the_same_run_and_matrix_structure_the_same_as_modal():
+    # invariants: unrolling the scan changes nothing but speed; a MatrixStructure with the diagonal
+    # matrices of a ModalStructure (the general state-matrix path) gives the modal (diagonal) path's run
+    from jaxaero.structure import MatrixStructure
+
+    model = QuasiSteady(COEFFS, B, RHO, alpha0=0.02, aero_centre=(0.0, 0.25, 0.1))
+    wind = HarmonicWind.vertical_gust(5.0, 1.0, 0.9)
+    ref = simulate(STRUCT, model, wind, dt=0.01, n_steps=301)
+    for kw in (dict(unroll=3), dict(unroll=2, save_every=7)):
+        res = simulate(STRUCT, model, wind, dt=0.01, n_steps=301, **kw)
+        k = kw.get("save_every", 1)
+        np.testing.assert_allclose(res.q, ref.q[::k][: res.q.shape[0]], rtol=1e-12, atol=1e-15)
+    mat = MatrixStructure(STRUCT.mass_matrix(), STRUCT.damping_matrix(), STRUCT.stiffness_matrix(), STRUCT.mode_shapes)
+    np.testing.assert_allclose(simulate(mat, model, wind, dt=0.01, n_steps=301).q, ref.q, rtol=1e-10, atol=1e-14)
+    with pytest.raises(ValueError, match="unroll"):
+        simulate(STRUCT, model, wind, dt=0.01, n_steps=10, unroll=0)
+
+
 def _rms_theta(freq_theta, cl_slope):
     structure = section_model(mass=[68.0, 68.0], inertia=8.3, frequency_hz=jnp.stack([0.74, 1.09, freq_theta]),
                               damping_ratio=[0.0023, 0.0094, 0.0030], dofs="yzt")
