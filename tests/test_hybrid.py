@@ -136,6 +136,17 @@ def test_hnl_flutter_equals_lu_flutter():
         th = th - np.mean(th[-400:])  # remove the static twist of the mean moment
         t = np.asarray(res.t)
         growth.append(np.max(np.abs(th[t > 100])) / np.max(np.abs(th[(t > 10) & (t < 30)])))
+        # and the rate itself: half peak-to-peak amplitudes of θ after the heave-like mode has decayed
+        # equal Re λ of the LU flutter mode (eigenvalues of the same RFA state space)
+        lam = np.linalg.eigvals(np.asarray(lu.flutter_system(st).state_matrix(Us)))
+        lam = lam[np.argmax(np.where(lam.imag > 0, lam.real, -np.inf))]
+        late = t > 40
+        x, tl = th[late], t[late]
+        imax = np.where((x[1:-1] > x[:-2]) & (x[1:-1] >= x[2:]))[0] + 1
+        imin = np.where((x[1:-1] < x[:-2]) & (x[1:-1] <= x[2:]))[0] + 1
+        m = min(imax.size, imin.size)
+        rate = np.polyfit(0.5 * (tl[imax[:m]] + tl[imin[:m]]), np.log(0.5 * np.abs(x[imax[:m]] - x[imin[:m]])), 1)[0]
+        assert rate == pytest.approx(lam.real, rel=0.05), (fac, rate, lam)  # measured: within 1 %
     assert growth[0] < 0.95 and growth[1] > 1.05, (Ucr, growth)
 
 

@@ -343,6 +343,8 @@ def complex_mode_by_mode(system, U, *, method: str = "complex-modes", n_sweep: i
 
     Raises ValueError for a multi-node structure, an unknown method, U <= 0, a mode without an
     oscillatory root at U (overdamped, e.g. past divergence) or FDs read outside their table.
+    The assembly runs eagerly in NumPy at a concrete U (not jit-able, not differentiable with respect
+    to U or the FDs); the returned model itself is an ordinary differentiable force model.
     """
     from ..flutter import (
         DerivativeSystem,
