@@ -20,7 +20,7 @@ def add_subparser(subparsers):
     p.add_argument("case", help="embedded case name or path to a case .toml")
     p.add_argument("--samples", type=int, default=32, help="ensemble members per speed (0: frequency domain only)")
     p.add_argument("--speeds", type=float, nargs="+", required=True, help="mean wind speeds (m/s)")
-    p.add_argument("--model", default=None, help="force model (ST, LST, QS, LQS, LU; default the case's)")
+    p.add_argument("--model", default=None, help="force model (ST, LST, QS, LQS, LU, or per speed CQS, MQS, MBM, CMBM; default the case's)")
     p.add_argument("--duration", type=float, default=600.0, help="record length after the transient (s)")
     p.add_argument("--transient", type=float, default=60.0, help="discarded start-up (s)")
     p.add_argument("--dt", type=float, default=0.05, help="time step (s)")
@@ -59,8 +59,11 @@ def run(args) -> int:
         raise ValueError(f"--samples must be >= 0, got {args.samples}")
     if not args.speeds or any(not (u > 0) or not math.isfinite(u) for u in args.speeds):
         raise ValueError(f"--speeds must be finite and > 0, got {args.speeds}")
+    from .io import FREQUENCY_MODELS
+
     case = load_case(args.case)
-    model = case.force_model(args.model)
+    per_speed = (args.model or case.model_name).upper() in FREQUENCY_MODELS  # built for one mean speed
+    models = [case.force_model(args.model, U=u) for u in args.speeds] if per_speed else [case.force_model(args.model)]
     st = case.structure
     spec = VonKarmanSpectrum(args.intensity, args.length_scale)
     coh = DavenportCoherence(args.coherence)
@@ -73,7 +76,7 @@ def run(args) -> int:
         se = NoSelfExcited()
     else:
         se = None
-    aero = BuffetingAerodynamics(model, case.B, adm, se)
+    aeros = [BuffetingAerodynamics(m, case.B, adm, se) for m in models]
     dt = float(args.dt)
     n_disc = int(round(args.transient / dt))
     n_steps = int(round(args.duration / dt)) + n_disc
@@ -82,15 +85,21 @@ def run(args) -> int:
         raise ValueError("buffet: the Monte Carlo ensemble of the CLI supports section cases (one node)")
     nper = min(4096, 2 * ((n_steps - n_disc) // 4))
     out = []
-    fd = [buffeting_response(st, aero, u, spec, f_max=f_max) for u in args.speeds]
+    fd = [buffeting_response(st, aeros[i if per_speed else 0], u, spec, f_max=f_max) for i, u in enumerate(args.speeds)]
     ens = None
     if args.samples:
         gen = SpectralRepresentation(spec, coh, [0.0], dt=dt / 2, n_samples=2 * n_steps + 1, f_max=f_max,
                                      components=("u", "v", "w"))
-        ens = run_ensemble(st, model, gen, args.speeds, args.samples, seed=args.seed, dt=dt, n_steps=n_steps,
-                           discard_steps=n_disc, nperseg=nper, progress=not args.json)
-        sigma, half = ens.q_std()
-        counts = ens.status_counts()
+        groups = [(m, [u]) for m, u in zip(models, args.speeds)] if per_speed else [(models[0], list(args.speeds))]
+        sig, hal, counts = [], [], []
+        for m, us in groups:
+            ens = run_ensemble(st, m, gen, us, args.samples, seed=args.seed, dt=dt, n_steps=n_steps,
+                               discard_steps=n_disc, nperseg=nper, progress=not args.json)
+            s_, h_ = ens.q_std()
+            sig.append(s_)
+            hal.append(h_)
+            counts += ens.status_counts()
+        sigma, half = np.concatenate(sig), np.concatenate(hal)
     for i, u in enumerate(args.speeds):
         row = {"U": u, "fd_std": np.asarray(fd[i].node_std)[0].tolist(),
                "fd_peak_factor": np.asarray(fd[i].peak_factor(args.duration))[0].tolist()}

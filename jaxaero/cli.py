@@ -67,7 +67,7 @@ def _cmd_cases(args) -> int:
 def _register_simulate(sub):
     p = sub.add_parser("simulate", help="coupled time-domain run of a case")
     p.add_argument("case", help="embedded case name or path to a case .toml file")
-    p.add_argument("--model", default=None, help="force model: ST, LST, QS, LQS or LU (default: the case's)")
+    p.add_argument("--model", default=None, help="force model: ST, LST, QS, LQS, LU, or (built for the run's mean speed from the case's FDs) CQS, MQS, MBM, CMBM (default: the case's)")
     p.add_argument("--U", type=float, default=None, help="mean wind speed in m/s (default: the case's)")
     p.add_argument("--duration", type=float, default=None, help="duration in s (default: the case's)")
     p.add_argument("--dt", type=float, default=None, help="time step in s (default: the case's)")
@@ -97,7 +97,7 @@ def _cmd_simulate(args) -> int:
     if U is None:
         raise CLIError(f"case {case.name!r} has no [wind] section: give --U")
     n_steps, dt, save_every = case.n_steps(args.duration, args.dt, args.save_every)
-    model = case.force_model(model_name)
+    model = case.force_model(model_name, U=U)
     t0 = time.perf_counter()
     try:
         result = case.run(model=model, U=U, duration=n_steps * dt, dt=dt, save_every=save_every)

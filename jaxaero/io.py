@@ -154,6 +154,7 @@ STATIC_KINDS = ("table", "polynomial", "linear")
 FD_KINDS = ("flat-plate", "table")
 WIND_KINDS = ("steady", "harmonic", "timeseries")
 MODEL_NAMES = ("ST", "LST", "QS", "LQS", "LU")
+FREQUENCY_MODELS = ("CQS", "MQS", "MBM", "CMBM")  # built at run time for one mean speed (need FDs)
 LU_DEFAULT_LAGS = 3
 LU_FLAT_PLATE_K = (0.05, 5.0)  # K range of the RFA fit for flat-plate FDs (no table)
 TOP_LEVEL = ("case", "deck", "structure", "aero", "model", "wind", "simulation")
@@ -530,21 +531,77 @@ class Case:
         """The case's mean wind speed (m/s), or None when the file has no [wind]."""
         return None if self.wind_spec is None else self.wind_spec.U
 
-    def force_model(self, name: str | None = None):
-        """The force model ``name`` (default: the case's).  ST/LST/QS/LQS: built from the case's static
-        coefficients, B, ρ, α0 and aerodynamic centre (:func:`jaxaero.forces.quasi_steady.make_model`).
-        LU: :class:`jaxaero.forces.unsteady.LinearUnsteady` with the RFA of :meth:`rational_fit`
-        (self-excited forces) and the static coefficients at α0 (static + LQS buffeting forces)."""
+    def force_model(self, name: str | None = None, U: float | None = None):
+        """The force model ``name`` (default: the case's).
+
+        * ST/LST/QS/LQS: built from the case's static coefficients, B, ρ, α0 and aerodynamic centre
+          (:func:`jaxaero.forces.quasi_steady.make_model`).
+        * LU: :class:`jaxaero.forces.unsteady.LinearUnsteady` with the RFA of :meth:`rational_fit`
+          (self-excited forces) and the static coefficients at α0 (static + LQS buffeting forces).
+        * The frequency-independent K17 models, which need the flutter derivatives and the mean speed
+          ``U`` (default: the case's): CQS — the nonlinear corrected QS model (K*, m_j from the FDs at
+          the reduced frequency of the mean of the structure's natural frequencies, K17's (f_h + f_α)/2);
+          MQS — least-squares MQS over the FDs' K range; MBM / CMBM — mode-by-mode FDs frozen at the
+          still-air / complex in-wind modes (section cases).  MQS, MBM and CMBM carry self-excited forces
+          only, so they are returned as :class:`jaxaero.forces.base.SumOfForces` with the LST static and
+          buffeting forces (as in K17).
+        """
         name = (name or self.model_name).upper()
         if name == "LU":
             from .forces.unsteady import LinearUnsteady
 
             return LinearUnsteady(self.rational_fit().to_rfa(), self.B, self.rho,
                                   coefficients=self.static_coefficients, alpha0=self.alpha0)
+        if name in FREQUENCY_MODELS:
+            return self._frequency_model(name, U)
+        if name not in MODEL_NAMES:
+            raise ValueError(f"model {name!r}: unknown; valid: {', '.join(MODEL_NAMES + FREQUENCY_MODELS)}")
         from .forces.quasi_steady import make_model
 
         return make_model(name, self.static_coefficients, self.B, rho=self.rho,
                           alpha0=self.alpha0, aero_centre=self.aero_centre)
+
+    def _frequency_model(self, name, U):
+        where = self.path.name if self.path is not None else f"case {self.name!r}"
+        if self.flutter_derivatives is None:
+            raise ValueError(f"{where}: model {name!r} needs flutter derivatives; add an [aero.flutter_derivatives] section")
+        U = self.U if U is None else U
+        if U is None or not float(U) > 0:
+            raise ValueError(f"{where}: model {name!r} is built for one mean speed: give U > 0 (got {U!r})")
+        U = float(U)
+        from .forces.base import SumOfForces
+        from .forces.quasi_steady import LinearSteady
+
+        st = self.structure
+        f = np.asarray(st.natural_frequencies_hz())
+        if name == "CQS":
+            from .forces.corrected import corrected_quasi_steady
+
+            K = 2 * np.pi * float(np.mean(f)) * self.B / U
+            fd = np.asarray(self.flutter_derivatives(K))
+            return corrected_quasi_steady(self.static_coefficients, fd, K, self.B, self.rho, self.alpha0, linear=False)
+        if name == "MQS":
+            from .forces.corrected import mqs_least_squares
+
+            K = self.rfa_K()
+            se = mqs_least_squares(K, np.asarray(self.flutter_derivatives(K)), self.B, self.rho)
+        else:
+            if st.n_nodes != 1:
+                raise ValueError(f"{where}: model {name!r} needs a one-node (section) structure, got {st.n_nodes} nodes")
+            if name == "MBM":
+                from .forces.unsteady import mode_by_mode
+
+                # each section DOF takes the still-air frequency of the mode that moves it most
+                phi = np.abs(np.asarray(st.mode_shapes)[0])  # (3, modes)
+                f_dof = np.where(phi.max(axis=1) > 0, f[np.argmax(phi, axis=1)], 1.0)
+                se = mode_by_mode(self.flutter_derivatives, U, f_dof, self.B, self.rho, coupled=False)
+            else:
+                from .flutter import DerivativeSystem
+                from .forces.unsteady import complex_mode_by_mode
+
+                se = complex_mode_by_mode(DerivativeSystem(st, self.flutter_derivatives, self.B, self.rho), U)
+        lst = LinearSteady(self.static_coefficients, self.B, rho=self.rho, alpha0=self.alpha0)
+        return SumOfForces(se, lst)
 
     def rfa_K(self) -> np.ndarray:
         """Reduced frequencies K = Bω/U at which the LU model's RFA is fitted: the knots of a tabulated

@@ -154,6 +154,49 @@ def linearise(model: AbstractForceModel, U, alpha_offset=0.0) -> Linearisation:
     return Linearisation(F0, Ka, Ca, Bw)
 
 
+class SumOfForces(AbstractForceModel):
+    """The sum of several force models acting on the same section, e.g. frequency-independent
+    self-excited forces (MQS, MBM, CMBM) plus the static and buffeting forces of LST (K17 §2.3–2.4).
+
+    ``models``: a tuple of force models; the state is the tuple of their states, ``forces`` the sum,
+    ``valid`` the conjunction, and accelerations are handed over if any member reads them.
+    """
+
+    models: tuple
+
+    def __init__(self, *models):
+        self.models = tuple(models)
+
+    def __check_init__(self):
+        if not self.models or not all(isinstance(m, AbstractForceModel) for m in self.models):
+            raise ValueError(f"SumOfForces: needs one or more force models, got {[type(m).__name__ for m in self.models]}")
+
+    @property
+    def uses_acceleration(self) -> bool:  # type: ignore[override]
+        return any(m.uses_acceleration for m in self.models)
+
+    def init(self, kin, wind):
+        return tuple(m.init(kin, wind) for m in self.models)
+
+    def forces(self, state, kin, wind):
+        out = self.models[0].forces(state[0], kin, wind)
+        for m, s in zip(self.models[1:], state[1:]):
+            out = out + m.forces(s, kin, wind)
+        return out
+
+    def state_derivative(self, state, kin, wind):
+        return tuple(m.state_derivative(s, kin, wind) for m, s in zip(self.models, state))
+
+    def update(self, state, kin, wind, dt):
+        return tuple(m.update(s, kin, wind, dt) for m, s in zip(self.models, state))
+
+    def valid(self, state, kin, wind):
+        ok = jnp.asarray(True)
+        for m, s in zip(self.models, state):
+            ok = ok & m.valid(s, kin, wind)
+        return ok
+
+
 class NoAerodynamicForces(AbstractForceModel):
     """Zero aerodynamic forces: the structure in vacuo (or in still air with aerodynamics neglected),
     e.g. for free-decay checks of the structural model."""

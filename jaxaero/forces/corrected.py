@@ -300,12 +300,14 @@ def corrected_quasi_steady(coefficients: AbstractStaticCoefficients, fd, K, B, r
 class ModifiedQuasiSteady(AbstractForceModel):
     """MQS (K17 eq. 12): F_se = ½ρU² S [S̄ q̂ + D̄ (B/U) q̂̇] with frequency-independent matrices
     (S̄, D̄) = K-independent K²(S_FD, K⁻¹ D_FD)... stored as ``stiffness`` (3, 3) and ``damping`` (3, 3),
-    dimensionless on q̂ = (y/B, z/B, θ); plus LQS static and buffeting forces when ``coefficients``."""
+    dimensionless on q̂ = (y/B, z/B, θ).  Self-excited forces only: add static and buffeting forces
+    with :class:`jaxaero.forces.base.SumOfForces` (e.g. with an LST model, as K17 does)."""
 
     stiffness: Float[Array, "3 3"]
     damping: Float[Array, "3 3"]
     B: Float[Array, ""]
     rho: Float[Array, ""]
+    uses_acceleration: ClassVar[bool] = False
 
     def __init__(self, stiffness, damping, B, rho=1.225):
         self.stiffness = jnp.asarray(stiffness, dtype=float)
