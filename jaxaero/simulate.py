@@ -264,7 +264,9 @@ def simulate(
         structure: modal structure (section or span model).
         model: any force model following the protocol (``jaxaero.forces.base``).
         wind: wind input; fields of its samples broadcast to the structure's nodes.
-        dt: fixed time step (s).  n_steps: number of steps (static).
+        dt: fixed time step (s); RK4 damps a mode of circular frequency ω by ζ_num ≈ (ωΔt)⁵/144, which
+            biases the response σ of a lightly damped mode by ≈ −ζ_num/(2ζ_total) (README, limits).
+            n_steps: number of steps (static).
         eta0, eta_dot0: initial generalised displacements/velocities (default zero).
         save_every: keep every ``save_every``-th sample (static).
         divergence_limit: (translation [m], rotation [rad]) beyond which a section displacement is
