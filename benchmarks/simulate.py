@@ -115,6 +115,16 @@ def loop(n_steps, coef, m_j, mass, omega, zeta, w_amp, gust_w, rhs):
     return out
 
 
+def best_time(fn, reps):
+    """(shortest wall time of ``reps`` calls of ``fn()``, the last call's result)."""
+    best, out = math.inf, None
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=600.0, help="jaxaero record length (s)")
@@ -137,31 +147,16 @@ def main():
     res.q.block_until_ready()
     t_compile = time.perf_counter() - t0
     reps = 5
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        res = simulate(structure, model, wind, dt=DT, n_steps=n)
-        res.q.block_until_ready()
-        times.append(time.perf_counter() - t0)
-    t_jax = min(times)
+    run = lambda **kw: simulate(structure, model, wind, dt=DT, n_steps=n, **kw).q.block_until_ready()  # noqa: E731
+    t_jax, _ = best_time(run, reps)
     jax_sps = n / t_jax
-    res4 = simulate(structure, model, wind, dt=DT, n_steps=n, unroll=4)  # compile
-    res4.q.block_until_ready()
-    t4 = math.inf
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        res4 = simulate(structure, model, wind, dt=DT, n_steps=n, unroll=4)
-        res4.q.block_until_ready()
-        t4 = min(t4, time.perf_counter() - t0)
-    assert np.max(np.abs(np.asarray(res4.q) - np.asarray(res.q))) <= 1e-12 * np.max(np.abs(np.asarray(res.q)))
+    run(unroll=4)  # compile
+    t4, q4 = best_time(lambda: run(unroll=4), reps)
+    assert np.max(np.abs(np.asarray(q4) - np.asarray(res.q))) <= 1e-12 * np.max(np.abs(np.asarray(res.q)))
     q_jax = np.asarray(res.q[:, 0, :])
 
     def timed_loop(rhs, reps=3):
-        best = math.inf
-        for _ in range(reps):
-            t0 = time.perf_counter()
-            q = loop(n_np, *params, rhs)
-            best = min(best, time.perf_counter() - t0)
+        best, q = best_time(lambda: loop(n_np, *params, rhs), reps)
         sps = n_np / best
         err = np.max(np.abs(q - q_jax[:n_np])) / np.max(np.abs(q_jax[:n_np]))
         assert err < 1e-8, f"loop {rhs.__name__} disagrees with jaxaero: {err}"
@@ -189,11 +184,7 @@ def main():
         rhs_nb = numba.njit(cache=False)(qs_rhs)
         loop_nb = numba.njit(cache=False)(loop)
         loop_nb(10, *params, rhs_nb)  # compile
-        t_nb = math.inf
-        for _ in range(reps):
-            t0 = time.perf_counter()
-            q_nb = loop_nb(n, *params, rhs_nb)
-            t_nb = min(t_nb, time.perf_counter() - t0)
+        t_nb, q_nb = best_time(lambda: loop_nb(n, *params, rhs_nb), reps)
         nb_sps = n / t_nb
         err_nb = np.max(np.abs(q_nb - q_jax)) / np.max(np.abs(q_jax))
         assert err_nb < 1e-8, f"numba loop disagrees with jaxaero: {err_nb}"

@@ -50,6 +50,7 @@ __all__ = [
     "CorrectedStaticCoefficients",
     "ModifiedQuasiSteady",
     "aerodynamic_centres",
+    "centres_and_lags",
     "corrected_quasi_steady",
     "correction_coefficients",
     "mqs_least_squares",
@@ -288,13 +289,20 @@ def corrected_quasi_steady(coefficients: AbstractStaticCoefficients, fd, K, B, r
         corrected = CorrectedStaticCoefficients.from_derivatives(coefficients, a0, fd, K)
     else:
         corrected = CorrectedStaticCoefficients.from_derivatives(coefficients, a0, fd_grid, K, alpha_grid)
-    m = aerodynamic_centres(fd, K, coefficients(a0))
-    n = jnp.zeros(3)
-    if chi_w is not None:
-        if U is None:
-            raise ValueError("corrected_quasi_steady: chi_w needs the mean speed U")
-        n = phase_lag_coefficient(jnp.asarray(chi_w), K, U, B)
+    m, n = centres_and_lags(coefficients, fd, K, B, a0, chi_w, U, "corrected_quasi_steady")
     return CorrectedQuasiSteady(corrected, B, rho, alpha0=a0, aero_centre=m, phase_lag=n, linear=linear)
+
+
+def centres_and_lags(coefficients, fd, K, B, alpha0, chi_w=None, U=None, where="centres_and_lags"):
+    """(m_j (3,), n_j (3,) s) of the (corrected) QS models: aerodynamic centres from the scanlan-up FDs
+    ``fd`` (3, 6) at ``K`` (K17 eq. 11) and phase-lag times from the w-admittances ``chi_w`` (3,) at K and
+    the mean speed ``U`` (K17 eq. 21; zero without ``chi_w``)."""
+    m = aerodynamic_centres(jnp.asarray(fd, dtype=float), K, coefficients(jnp.asarray(alpha0, dtype=float)))
+    if chi_w is None:
+        return m, jnp.zeros(3)
+    if U is None:
+        raise ValueError(f"{where}: chi_w needs the mean speed U")
+    return m, phase_lag_coefficient(jnp.asarray(chi_w), K, U, B)
 
 
 class ModifiedQuasiSteady(AbstractForceModel):

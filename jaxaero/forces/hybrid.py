@@ -49,7 +49,7 @@ from ..wind.deterministic import TimeSeriesWind
 from ..wind.filters import cutoff_from_reduced_velocity, split_wind
 from .band_superposition import RheologicalSelfExcited, RheologicalTransfer, _bcast_rate
 from .base import AbstractForceModel, Kinematics, WindSample
-from .corrected import CorrectedStaticCoefficients, aerodynamic_centres, phase_lag_coefficient
+from .corrected import CorrectedStaticCoefficients, centres_and_lags
 from .quasi_steady import QuasiSteady, _QuasiSteadyFamily
 from .unsteady import LinearUnsteady
 
@@ -95,12 +95,7 @@ def corrected_lf_model(coefficients, fd, K, B, rho=1.225, alpha0=0.0, chi_w=None
     quasi-steady-consistent deck, so the default (False) is the plain QS LF model of K17 eq. 19."""
     a0 = jnp.asarray(alpha0, dtype=float)
     fd = jnp.asarray(fd, dtype=float)
-    m = aerodynamic_centres(fd, K, coefficients(a0))
-    n = jnp.zeros(3)
-    if chi_w is not None:
-        if U is None:
-            raise ValueError("corrected_lf_model: chi_w needs the mean speed U")
-        n = phase_lag_coefficient(jnp.asarray(chi_w), K, U, B)
+    m, n = centres_and_lags(coefficients, fd, K, B, a0, chi_w, U, "corrected_lf_model")
     if k_star:
         coefficients = CorrectedStaticCoefficients.from_derivatives(coefficients, a0, fd, K)
     return CorrectedQuasiSteadyLF(coefficients, B, rho=rho, alpha0=a0, aero_centre=m, phase_lag=n)

@@ -348,6 +348,7 @@ def complex_mode_by_mode(system, U, *, method: str = "complex-modes", n_sweep: i
     """
     from ..flutter import (
         DerivativeSystem,
+        _table_range,
         mode_wise_aero,
         mode_wise_sweep,
         pk_refine,
@@ -378,8 +379,6 @@ def complex_mode_by_mode(system, U, *, method: str = "complex-modes", n_sweep: i
                 f"did not converge (residuals {res}); such a branch usually has no oscillatory p-k root there "
                 "(overdamped, e.g. heave close to coupled flutter), and CMBM is undefined for it")
         Kj = float(system.B) * lam.imag / float(U)
-        from ..flutter import _table_range
-
         Kmin, Kmax = (float(k) for k in _table_range(system.derivatives))
         if np.any((Kj < Kmin) | (Kj > Kmax)):
             raise ValueError(f"complex_mode_by_mode: at U = {float(U)} m/s the modes' reduced frequencies {Kj} leave the FD table [{Kmin}, {Kmax}]")
