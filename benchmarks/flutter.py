@@ -10,9 +10,10 @@ Baseline (the wawi approach): step U by 1 m/s from 5 m/s; at each speed, p-k ite
 (``scipy.linalg.eig`` of the 2n state matrix, FDs at K = Bω/U, until |Δω| < 1e-6 ω, at most 30); when a mode's damping
 turns negative, bisect U to 1e-4 m/s.  No derivatives.
 
-jaxaero: ``flutter_speed`` (40-point p-k sweep + Newton on the bordered flutter determinant), jitted,
-timed after compilation; U_cr + full gradient (``filter_value_and_grad`` over every array of the system);
-1,000 designs (torsional frequency) by ``vmap``.
+jaxaero: ``flutter_speed`` (40-point CMBM seeding sweep + Newton on the bordered flutter determinant,
+``optimistix.root_find`` with ``ImplicitAdjoint``), jitted, timed after compilation; U_cr + full gradient
+(``filter_value_and_grad`` over every array of the system); a Hessian–vector product of U_cr over every
+array (forward-over-reverse through the implicit adjoint); 1,000 designs (torsional frequency) by ``vmap``.
 
 Last line: ``RESULT flutter speedup_vs_baseline=… grad_overhead=… vmap1000_seconds=… baseline_12mode_seconds=…``
 (speedup: the smaller of the 2-mode and 12-mode ratios; grad_overhead: the larger ratio).
@@ -170,10 +171,15 @@ def main():
         system = fl.DerivativeSystem(st, table(), B, RHO)
         ucr = eqx.filter_jit(lambda s: fl.flutter_speed(s, U_MAX).U_cr)
         vg = eqx.filter_jit(eqx.filter_value_and_grad(lambda s: fl.flutter_speed(s, U_MAX).U_cr))
+        params, static = eqx.partition(system, eqx.is_inexact_array)
+        f_p = lambda p: fl.flutter_speed(eqx.combine(p, static), U_MAX).U_cr  # noqa: B023, E731
+        hvp = jax.jit(lambda p, t: jax.jvp(jax.grad(f_p), (p,), (t,))[1])
         u = float(ucr(system))
         jax.block_until_ready(vg(system))
+        jax.block_until_ready(hvp(params, params))
         t_u = best_time(lambda: ucr(system), 20)  # noqa: B023 (called inside the loop body)
         t_g = best_time(lambda: vg(system), 20)  # noqa: B023
+        t_h = best_time(lambda: hvp(params, params), 10)  # noqa: B023
         base = Baseline(st, table())
         t0 = time.perf_counter()
         ub = base.flutter_speed()
@@ -183,6 +189,7 @@ def main():
         print(f"{name:8s} U_cr jaxaero {u:.5f} m/s  baseline {ub:.5f} m/s")
         print(f"{name:8s} time per U_cr {t_u * 1e3:8.3f} ms | U_cr + gradient {t_g * 1e3:8.3f} ms "
               f"(x{t_g / t_u:.2f}) | baseline {t_b * 1e3:9.2f} ms (speedup x{t_b / t_u:.1f})")
+        print(f"{name:8s} Hessian-vector product of U_cr (all arrays) {t_h * 1e3:8.3f} ms (x{t_h / t_u:.2f})")
 
     sys2 = fl.DerivativeSystem(section(), table(), B, RHO)
 

@@ -41,7 +41,7 @@ import numpy as np  # noqa: E402
 import scipy.linalg  # noqa: E402
 
 from identification.rational import fit_theodorsen  # noqa: E402
-from jaxaero.aero.special import theodorsen  # noqa: E402
+from jaxaero.aero.theodorsen import theodorsen  # noqa: E402
 
 K_FIT = np.geomspace(0.01, 10.0, 400)
 K_DENSE = np.geomspace(0.01, 10.0, 3000)
@@ -100,7 +100,8 @@ def main():
     base = float(np.max(np.abs(H - C_dense)))
     Hf = d + np.sum(r[None, :] / (1j * K_FIT[:, None] - pa[None, :]), axis=1)
     base_rms = float(np.sqrt(np.mean(np.abs(Hf - C_fit) ** 2)))
-    print(f"vector fitting 4 real poles: b = {np.round(np.sort(-pa), 5)}, max err {base:.5f}, rms on fit grid {base_rms:.2e}, {min(ts):.3f} s")
+    print(f"vector fitting 4 real poles: b = {np.round(np.sort(-pa), 5)}, max err {base:.5f}, "
+          f"rms on fit grid {base_rms:.2e}, {min(ts):.3f} s")
     print("(norm=l2 minimises the rms error; vector fitting's pole relocation converges to a nearby, not "
           "L2-optimal, set of poles with a smaller max error; norm=max minimises the max error itself)")
     jones = 1 - 0.165 * 1j * K_DENSE / (1j * K_DENSE + 0.0455) - 0.335 * 1j * K_DENSE / (1j * K_DENSE + 0.3)

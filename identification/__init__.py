@@ -1,6 +1,20 @@
 """identification: fitting jaxaero models to measured data by gradient descent, through the simulator.
 
-Submodules (one problem each, all built on the shared optimisation loop of :mod:`identification.fit`):
+The general route — any force model, any subset of its fields, fitted to time histories by
+differentiating the simulator's ``lax.scan``:
+
+* :mod:`identification.simulator` — ``fit_through_simulator`` (forced-motion/gust records through
+  ``simulate_forced``, free-decay/buffeting records through ``simulate``; Levenberg–Marquardt/Gauss–Newton
+  on optimistix, optax phases, vmapped restarts, SVD covariances, per-record reports) and
+  ``fit_replicates`` (noise replicates vmapped in one call);
+* :mod:`identification.transforms` — parameter domains (Free, Positive, Bounded, Increasing);
+* :mod:`identification.d10`, :mod:`identification.d13`, :mod:`identification.rfa_records`,
+  :mod:`identification.free_decay` — records and parameter specs of the seeds' models (D10 loops and
+  gusts, D13 rheological HF model, LU RFA from forced motion, flutter derivatives from free decay with the
+  Ibrahim time-domain / MITD baseline in NumPy).
+
+Closed forms and special-purpose fits (initial guesses and checks of the general route), all built on the
+shared optimisation loop of :mod:`identification.fit`:
 
 * :mod:`identification.loops` — Diana β-polynomial and rheological parameters from hysteresis loops (D10);
 * :mod:`identification.polynomials` — constrained uni-/bivariate static-coefficient polynomials (C22);
@@ -11,7 +25,20 @@ Submodules (one problem each, all built on the shared optimisation loop of :mod:
 * :mod:`identification.fit` — ``minimise`` (optax Adam → L-BFGS) and Gauss–Newton covariances.
 """
 
-from . import derivatives, fit, loops, polynomials, rational, rheology
+from . import (
+    d10,
+    d13,
+    derivatives,
+    fit,
+    free_decay,
+    loops,
+    polynomials,
+    rational,
+    rfa_records,
+    rheology,
+    simulator,
+    transforms,
+)
 from .derivatives import extract_admittances, extract_flutter_derivatives, harmonic_fit
 from .fit import MinimiseResult, least_squares_covariance, minimise
 from .loops import (
@@ -26,14 +53,6 @@ from .loops import (
     vstar_weights,
     write_loops_csv,
 )
-from .rational import (
-    RationalFit,
-    StabilityCertificate,
-    fit_admittance,
-    fit_flutter_derivatives,
-    fit_rational,
-    fit_theodorsen,
-)
 from .polynomials import (
     BivariatePolynomial,
     Constraint,
@@ -42,7 +61,24 @@ from .polynomials import (
     fit_bivariate,
     fit_univariate,
 )
+from .rational import (
+    RationalFit,
+    StabilityCertificate,
+    fit_admittance,
+    fit_flutter_derivatives,
+    fit_rational,
+    fit_theodorsen,
+)
 from .rheology import fit_rheological_transfer
+from .simulator import (
+    ForcedMotionRecord,
+    ReplicateFits,
+    ResponseRecord,
+    SimulatorFit,
+    fit_replicates,
+    fit_through_simulator,
+)
+from .transforms import Bounded, Free, Increasing, Positive
 
 __all__ = [
     "fit",
@@ -80,4 +116,20 @@ __all__ = [
     "extract_flutter_derivatives",
     "harmonic_fit",
     "fit_rheological_transfer",
+    "simulator",
+    "transforms",
+    "d10",
+    "d13",
+    "rfa_records",
+    "free_decay",
+    "ForcedMotionRecord",
+    "ResponseRecord",
+    "SimulatorFit",
+    "ReplicateFits",
+    "fit_through_simulator",
+    "fit_replicates",
+    "Free",
+    "Positive",
+    "Bounded",
+    "Increasing",
 ]

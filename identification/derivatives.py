@@ -45,8 +45,9 @@ import numpy as np
 from jaxtyping import Array, Complex, Float
 
 from identification.fit import least_squares_covariance
+from jaxaero._validate import check_finite, check_positive
 from jaxaero.aero.rational import matrices_to_fd
-from jaxaero.conventions import check_convention, from_canonical
+from jaxaero.conventions import K_to_vstar, check_convention, from_canonical, reduced_frequency
 
 __all__ = [
     "ExtractedAdmittances",
@@ -71,18 +72,11 @@ def _as_np(name: str, x, ndim: int | None = None, last: int | None = None) -> np
         raise ValueError(f"{name} must be {ndim}-D; got shape {arr.shape}")
     if last is not None and arr.shape[-1] != last:
         raise ValueError(f"{name} must have a trailing dimension {last}; got shape {arr.shape}")
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        idx = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise ValueError(f"{name}: non-finite value {arr[idx]!r} at index {idx}")
-    return arr
+    return check_finite(name, arr)
 
 
 def _positive_scalar(name: str, x) -> float:
-    v = float(np.asarray(x))
-    if not (np.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-    return v
+    return float(check_positive(name, float(np.asarray(x))))
 
 
 def _check_time(t: np.ndarray, rtol: float = 1e-6) -> float:
@@ -105,10 +99,7 @@ def _check_time(t: np.ndarray, rtol: float = 1e-6) -> float:
 def _check_frequencies(f: np.ndarray, duration: float, dt: float, min_cycles: float) -> None:
     if f.ndim != 1 or f.shape[0] < 1:
         raise ValueError(f"frequency_hz must be a non-empty 1-D array; got shape {f.shape}")
-    bad = ~(np.isfinite(f) & (f > 0))
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise ValueError(f"frequency_hz[{i}] must be finite and > 0, got {f[i]!r}")
+    check_positive("frequency_hz", f)
     nyq = 0.5 / dt
     if f.max() >= nyq:
         i = int(np.argmax(f))
@@ -210,7 +201,11 @@ def harmonic_fit(
     c2, s2 = np.real(rot) ** 2, np.imag(rot) ** 2
     std = np.sqrt(sa**2 * c2 + sb**2 * s2) + 1j * np.sqrt(sa**2 * s2 + sb**2 * c2)
     return HarmonicFit(
-        jnp.asarray(f), jnp.asarray(X), jnp.asarray(std), jnp.asarray(coef[0]), jnp.asarray(np.sqrt(np.mean(resid**2, 0)))
+        jnp.asarray(f),
+        jnp.asarray(X),
+        jnp.asarray(std),
+        jnp.asarray(coef[0]),
+        jnp.asarray(np.sqrt(np.mean(resid**2, 0))),
     )
 
 
@@ -348,7 +343,7 @@ class ExtractedFlutterDerivatives(eqx.Module):
     @property
     def vstar(self):
         """Zasso reduced velocity ``V* = 2π/K``."""
-        return 2 * math.pi / self.K
+        return K_to_vstar(self.K)
 
 
 def _fit_records(records, channels, B, t_start, min_cycles):
@@ -361,7 +356,7 @@ def _fit_records(records, channels, B, t_start, min_cycles):
             raise ValueError(f"records[{r}]: {e}") from None
         X, S = np.asarray(hf.amplitude), np.asarray(hf.std)
         for k, fk in enumerate(np.asarray(hf.frequency_hz)):
-            Ks.append(B * 2 * math.pi * fk / rec.U)
+            Ks.append(float(reduced_frequency(2 * math.pi * fk, rec.U, B)))
             inp.append(X[k, :3])
             out.append(X[k, 3:])
             out_std.append(S[k, 3:])

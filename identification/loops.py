@@ -50,6 +50,7 @@ import numpy as np
 import optax
 from jaxtyping import Array, Float
 
+from jaxaero._tables import read_csv_columns
 from jaxaero.aero.static import AbstractStaticCoefficients
 from jaxaero.forces.hysteresis import N_BETA, DianaHysteresis, element_gate, polynomial_basis
 
@@ -194,7 +195,7 @@ def prepare_loops(
     periodic: bool = True,
     weights=None,
 ) -> LoopSet:
-    """Validate and batch loop records (:class:`LoopRecord`, or :class:`jaxaero.loops.Loop` whose C
+    """Validate and batch loop records (:class:`LoopRecord`, or :class:`jaxaero.experiments.Loop` whose C
     columns are picked by ``components``) into a :class:`LoopSet` (see the module docstring).
 
     ``weights``: (L,) loop weights (default 1); ``periodic``: records are whole cycles (spectral ψ̇,
@@ -212,7 +213,7 @@ def prepare_loops(
     cols = [COMPONENTS.index(c) for c in components]
     prepared = []
     for i, rec in enumerate(records):
-        if not isinstance(rec, LoopRecord):  # a jaxaero.loops.Loop
+        if not isinstance(rec, LoopRecord):  # a jaxaero.experiments.Loop
             rec = LoopRecord(np.asarray(rec.t), np.asarray(rec.psi), np.asarray(rec.C)[:, cols],
                              float(rec.U), float(rec.vstar))
         t, psi, C, rate = _check_record(i, rec, periodic, len(components))
@@ -251,8 +252,6 @@ def prepare_loops(
 
 def read_loops_csv(path, *, B: float, periodic: bool = True, weights=None, b_star: float | None = None) -> LoopSet:
     """Read loops from a CSV file (format in the module docstring) and :func:`prepare_loops` them."""
-    from jaxaero.io import read_csv_columns
-
     coef_cols = ["CD", "CL", "CM"]
     data = read_csv_columns(
         path, required=["loop", "t", "U", "vstar"],
@@ -300,7 +299,7 @@ def read_loops_csv(path, *, B: float, periodic: bool = True, weights=None, b_sta
 
 
 def write_loops_csv(path, loops, *, components: Sequence[str] = COMPONENTS, header: str = "") -> None:
-    """Write :class:`jaxaero.loops.Loop` (or :class:`LoopRecord` with all three C columns) records as a
+    """Write :class:`jaxaero.experiments.Loop` (or :class:`LoopRecord` with all three C columns) records as a
     loops CSV (ψ form)."""
     cols = [COMPONENTS.index(c) for c in components]
     lines = [f"# {h}" for h in header.splitlines()] if header else []
@@ -497,7 +496,8 @@ def _setup_problem(data, static, psi_ref, fit_element, threshold_grid, sharpness
     # --- initial guess by the closed form (profiled over the threshold when the element is fitted)
     if fit_element:
         peaks = np.asarray(data.peak)[m]
-        grid = np.linspace(peaks.min(), peaks.max(), 41) if threshold_grid is None else np.asarray(threshold_grid, float)
+        grid = (np.linspace(peaks.min(), peaks.max(), 41) if threshold_grid is None
+                else np.asarray(threshold_grid, float))
         # profile: for each candidate threshold, the element regressor is projected on the orthogonal
         # complement of the polynomial regressors (thin QR once); rss(ψ_th) follows in O(N) per point.
         Xw = (basis * sw[..., None])[m]
@@ -515,7 +515,8 @@ def _setup_problem(data, static, psi_ref, fit_element, threshold_grid, sharpness
                 best_rss, th0 = rss, th
         beta0, c0, _ = closed_form(data, static, psi_ref=psi_ref, sigma=sigma,
                                    element=(th0, sharpness, mode, psi_width, rate_width))
-        gh0 = np.asarray(_element(data.peak, data.rate, jnp.asarray(th0), jnp.asarray(sharpness), mode, psi_width, rate_width))
+        gh0 = np.asarray(_element(data.peak, data.rate, jnp.asarray(th0), jnp.asarray(sharpness), mode,
+                                  psi_width, rate_width))
         X = np.concatenate([basis, gh0[..., None]], axis=-1)
         coef0 = np.concatenate([beta0, c0[:, None]], axis=1)
     else:

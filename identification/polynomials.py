@@ -48,7 +48,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import equinox as eqx
 import jax
@@ -465,7 +465,7 @@ def constrained_lstsq(A, b, C=None, d=None, *, labels=None, method="nullspace", 
         return sol[:n], info
     # optax: gradient descent on the scaled null-space coordinates through the shared loop
     scale = 1.0 / jnp.linalg.norm(AZ, axis=0)
-    M = AZ * scale
+    M = AZ * scale[None, :]
     norm = jnp.sum(rhs**2) + 1e-300
 
     def loss(s, M, rhs):
@@ -485,7 +485,6 @@ def _concrete(x) -> bool:
 def _solve_with_inequalities(A, b, C, d, labels, G, h, glabels, where, redundant, max_iter=50):
     """Exact QP min ‖Ax − b‖², Cx = d, Gx ≥ h: penalised warm start (shared loop) + active-set polish."""
     A_h, b_h = np.asarray(A), np.asarray(b)
-    n = A_h.shape[1]
     pinv, Z, _ = _equality_structure(C, np.asarray(d), labels, where, redundant)
     xp = pinv @ np.asarray(d)
     AZ = A_h @ Z

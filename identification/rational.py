@@ -24,7 +24,8 @@ previous poles; per-entry weights, coefficients still solved exactly) and (ii) u
 W_ke ← W_ke w_k |r_ke| / Σ (W w |r|) (W = λ w², λ the dual simplex weights); its fixed points are
 minimax-stationary in both the coefficients and the poles.  It starts from the best least-squares restart
 (fitted with weights w², the L2 analogue of max w|r|; the minimax poles lie close to the L2 ones) and
-keeps the iterate with the smallest max error.  The best Chebyshev fit equioscillates: its largest residual peaks are equal.
+keeps the iterate with the smallest max error.  The best Chebyshev fit equioscillates: its largest residual
+peaks are equal.
 
 Lags are *shared* across all entries (one set of lag states, as used in a state-space model) or
 *per term* (each entry its own poles; :meth:`RationalFit.to_rfa` then realises the union of poles with
@@ -37,16 +38,22 @@ number of the weighted basis (a near-duplicate pair of poles is ill-conditioned,
 
 from __future__ import annotations
 
-import math
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-from jaxtyping import Array, Float
+from jaxtyping import Array
 
-from jaxaero.aero.rational import AdmittanceRFA, RationalFunctionApproximation, fd_to_matrices
+from jaxaero._validate import check_finite, check_positive
+from jaxaero.aero.rational import (
+    AdmittanceRFA,
+    RationalFunctionApproximation,
+    fd_to_matrices,
+    rational_basis,
+    solve_rational_coefficients,
+)
+from jaxaero.aero.theodorsen import theodorsen
 
 from .fit import minimise
 
@@ -76,40 +83,16 @@ def initial_poles(K, n_lags: int) -> np.ndarray:
     return np.geomspace(lo, hi, n_lags + 2)[1:-1]
 
 
-def _basis(p, d, terms):
-    """Complex basis (m, n_terms + n_lags) at p (m,) for poles d (n,)."""
-    cols = [p**j for j in terms]
-    poly = jnp.stack(cols, axis=-1) if cols else jnp.zeros(p.shape + (0,), p.dtype)
-    lag = p[:, None] / (p[:, None] + d[None, :])
-    return jnp.concatenate([poly, lag], axis=-1)
-
-
-def _solve(p, d, Y, w, terms):
-    """Weighted least squares of the real coefficients for poles d: Y (m, e) complex, w (m,) ≥ 0.
-    Returns (coefficients (nb, e), residual fit − Y (m, e))."""
-    Phi = _basis(p, d, terms)
-    sw = jnp.sqrt(w)[:, None]
-    Ar = jnp.concatenate([sw * Phi.real, sw * Phi.imag], axis=0)
-    br = jnp.concatenate([sw * Y.real, sw * Y.imag], axis=0)
-    # column scaling for conditioning (p² and p/(p+d) differ by orders of magnitude)
-    scale = jnp.sqrt(jnp.sum(Ar**2, axis=0))
-    scale = jnp.where(scale > 0, scale, 1.0)
-    As = Ar / scale
-    # normal equations of the column-scaled basis (its condition number is reported in the certificate;
-    # cheap and smoothly differentiable w.r.t. the poles)
-    L = jnp.linalg.cholesky(As.T @ As)
-    c = jax.scipy.linalg.cho_solve((L, True), As.T @ br) / scale[:, None]
-    return c, Phi @ c - Y
-
-
 def projected_loss(x, p, Y, w, terms, shared: bool = True):
     """Variable-projection loss: ½ Σ_m w_m Σ_e |fit − Y|² / Σ w (coefficients eliminated exactly).
     ``x`` are the unconstrained pole parameters, d = softplus(x): (n,) shared or (e, n) per term."""
     d = jax.nn.softplus(x)
     if shared:
-        _, r = _solve(p, d, Y, w, terms)
+        _, r = solve_rational_coefficients(p, d, Y, w, terms)
         return 0.5 * jnp.sum(w[:, None] * jnp.abs(r) ** 2) / jnp.sum(w)
-    r = jax.vmap(lambda de, ye: _solve(p, de, ye[:, None], w, terms)[1][:, 0], in_axes=(0, 1), out_axes=1)(d, Y)
+    r = jax.vmap(
+        lambda de, ye: solve_rational_coefficients(p, de, ye[:, None], w, terms)[1][:, 0], in_axes=(0, 1), out_axes=1
+    )(d, Y)
     return 0.5 * jnp.sum(w[:, None] * jnp.abs(r) ** 2) / jnp.sum(w)
 
 
@@ -118,10 +101,15 @@ def _entry_residuals(x, p, Y, W, terms, shared):
     solve per entry (poles x (n,) shared or (e, n) per entry).  Returns (coefficients (nb, e), residuals)."""
     d = jax.nn.softplus(x)
     if shared:
-        c, r = jax.vmap(lambda ye, we: _solve(p, d, ye[:, None], we, terms), in_axes=(1, 1), out_axes=(1, 1))(Y, W)
+        c, r = jax.vmap(
+            lambda ye, we: solve_rational_coefficients(p, d, ye[:, None], we, terms), in_axes=(1, 1), out_axes=(1, 1)
+        )(Y, W)
     else:
-        c, r = jax.vmap(lambda de, ye, we: _solve(p, de, ye[:, None], we, terms), in_axes=(0, 1, 1),
-                        out_axes=(1, 1))(d, Y, W)
+        c, r = jax.vmap(
+            lambda de, ye, we: solve_rational_coefficients(p, de, ye[:, None], we, terms),
+            in_axes=(0, 1, 1),
+            out_axes=(1, 1),
+        )(d, Y, W)
     return c[:, :, 0], r[:, :, 0]
 
 
@@ -193,9 +181,11 @@ class RationalFit(eqx.Module):
         shape = self.data.shape[1:]
         C = self.coefficients.reshape(self.coefficients.shape[0], -1)
         if self.shared:
-            out = _basis(flat, self.poles, self.terms) @ C
+            out = rational_basis(flat, self.poles, self.terms) @ C
         else:
-            out = jax.vmap(lambda de, ce: _basis(flat, de, self.terms) @ ce, in_axes=(0, 1), out_axes=1)(self.poles, C)
+            out = jax.vmap(lambda de, ce: rational_basis(flat, de, self.terms) @ ce, in_axes=(0, 1), out_axes=1)(
+                self.poles, C
+            )
         return out.reshape(p.shape + shape)
 
     def to_rfa(self) -> RationalFunctionApproximation:
@@ -225,13 +215,11 @@ def _check_inputs(K, H, weights, n_lags, terms, init):
     K = np.asarray(K, dtype=float)
     if K.ndim != 1:
         raise ValueError(f"fit_rational: K must be 1-D, got shape {K.shape}")
-    if not np.all(np.isfinite(K)) or np.any(K <= 0):
-        raise ValueError(f"fit_rational: K must be finite and > 0, got min {np.min(K) if K.size else None}")
+    check_positive("K", K, "fit_rational: ")
     H = np.asarray(H)
     if H.shape[:1] != K.shape:
         raise ValueError(f"fit_rational: data must have leading dimension len(K) = {K.size}, got {H.shape}")
-    if not np.all(np.isfinite(H)):
-        raise ValueError("fit_rational: data contains non-finite values (NaN or inf)")
+    check_finite("data", H, "fit_rational: ")
     if not isinstance(n_lags, (int, np.integer)) or n_lags < 1:
         raise ValueError(f"fit_rational: n_lags must be an integer >= 1, got {n_lags!r}")
     if len(set(terms)) != len(terms) or any(int(j) != j or j < 0 for j in terms):
@@ -360,22 +348,22 @@ def fit_rational(
         c, r = _entry_residuals(xb, p, Yn, Ws[best], terms, shared)
         c, r = c * ynorm, r * ynorm
         if shared:
-            conds = [_cond(_basis(p, jnp.asarray(d), terms), w)]
+            conds = [_cond(rational_basis(p, jnp.asarray(d), terms), w)]
         else:
-            conds = [_cond(_basis(p, jnp.asarray(d[k]), terms), w) for k in range(e)]
+            conds = [_cond(rational_basis(p, jnp.asarray(d[k]), terms), w) for k in range(e)]
     elif shared:
         d = np.sort(d)
-        c, r = _solve(p, jnp.asarray(d), Y, wj, terms)
-        Phi = _basis(p, jnp.asarray(d), terms)
+        c, r = solve_rational_coefficients(p, jnp.asarray(d), Y, wj, terms)
+        Phi = rational_basis(p, jnp.asarray(d), terms)
         conds = [_cond(Phi, w)]
     else:
         d = np.sort(d, axis=-1)
         cs, rs, conds = [], [], []
         for k in range(e):
-            ck, rk = _solve(p, jnp.asarray(d[k]), Y[:, k:k + 1], wj, terms)
+            ck, rk = solve_rational_coefficients(p, jnp.asarray(d[k]), Y[:, k:k + 1], wj, terms)
             cs.append(ck[:, 0])
             rs.append(rk[:, 0])
-            conds.append(_cond(_basis(p, jnp.asarray(d[k]), terms), w))
+            conds.append(_cond(rational_basis(p, jnp.asarray(d[k]), terms), w))
         c, r = jnp.stack(cs, axis=1), jnp.stack(rs, axis=1)
     cert = _certificate(d, max(conds))
     return RationalFit(
@@ -495,9 +483,12 @@ def _certificate(d, cond):
 def fit_theodorsen(n_lags: int, k=None, **kw) -> tuple[RationalFit, np.ndarray, np.ndarray]:
     """Fit Theodorsen's ``C(k) ≈ c0 + Σ c_n ik/(ik + b_n)`` on ``k`` (default 400 log-spaced points in
     [0.01, 10]); the variable here is ``ik`` (poles b_n in k).  Returns (fit, amplitudes a_n = −c_n,
-    poles b_n) — the R.T. Jones form ``1 − Σ a_n ik/(ik + b_n)`` when c0 ≈ 1."""
-    from jaxaero.aero.special import theodorsen
+    poles b_n) — the R.T. Jones form ``1 − Σ a_n ik/(ik + b_n)`` when c0 ≈ 1.
 
+    For given poles the coefficients come from the core's linear solve
+    (:func:`jaxaero.aero.rational.solve_rational_coefficients`), the one behind
+    :func:`jaxaero.aero.rational.fit_theodorsen_lags` (fixed poles, c0 fixed at 1); here the poles are
+    optimised as well (variable projection) and c0 is free."""
     k = np.geomspace(0.01, 10.0, 400) if k is None else np.asarray(k, dtype=float)
     C = np.asarray(theodorsen(k))
     fit = fit_rational(k, C, n_lags, terms=(0,), **kw)
@@ -525,7 +516,7 @@ def fit_flutter_derivatives(K, fd, n_lags: int, *, shared: bool = True, relative
     return eqx.tree_at(
         lambda f: (f.coefficients, f.data, f.residuals),
         fit,
-        (fit.coefficients * s, fit.data * s, fit.residuals * s),
+        (fit.coefficients * s[None], fit.data * s[None], fit.residuals * s[None]),
     )
 
 

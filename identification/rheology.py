@@ -37,6 +37,7 @@ import optax
 from jaxtyping import Array, Float
 
 from identification.fit import MinimiseResult, minimise
+from jaxaero._validate import check_grid, check_nonnegative, check_positive, check_table
 from jaxaero.forces.band_superposition import RheologicalParameters, RheologicalTransfer
 
 __all__ = ["RheologyFit", "RheologyFitQuality", "fit_quality", "fit_rheological_transfer", "initial_transfer"]
@@ -54,29 +55,15 @@ def _check_inputs(K, alpha, target, weights):
     K = np.asarray(K, dtype=float)
     if K.ndim != 1 or K.shape[0] < 1:
         raise ValueError(f"K must be a non-empty 1-D array; got shape {K.shape}")
-    bad = ~(np.isfinite(K) & (K > 0))
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise ValueError(f"K[{i}] must be finite and > 0, got {K[i]!r}")
+    check_positive("K", K)
     alpha = np.atleast_1d(np.asarray(alpha, dtype=float))
-    if alpha.ndim != 1:
-        raise ValueError(f"alpha must be 1-D; got shape {alpha.shape}")
-    if not np.all(np.isfinite(alpha)):
-        i = int(np.argmax(~np.isfinite(alpha)))
-        raise ValueError(f"alpha[{i}] is not finite: {alpha[i]!r}")
-    d = np.diff(alpha)
-    if np.any(d <= 0):
-        i = int(np.argmax(d <= 0))
-        raise ValueError(
-            f"alpha grid must be strictly increasing: alpha[{i}] = {alpha[i]!r}, alpha[{i + 1}] = {alpha[i + 1]!r}"
-        )
+    check_grid("alpha", alpha, min_points=1)
     target = np.asarray(target, dtype=complex)
     if target.shape != (alpha.shape[0], K.shape[0]):
-        raise ValueError(f"target must have shape (len(alpha), len(K)) = {(alpha.shape[0], K.shape[0])}; got {target.shape}")
-    bad = ~np.isfinite(target)
-    if bad.any():
-        idx = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise ValueError(f"target{list(idx)} is not finite: {target[idx]!r}")
+        raise ValueError(
+            f"target must have shape (len(alpha), len(K)) = {(alpha.shape[0], K.shape[0])}; got {target.shape}"
+        )
+    check_table("target", target, (K.shape[0],), describe=lambda i: f"alpha index {i[0]}, K index {i[1]}")
     if np.any(np.sum(np.abs(target) ** 2, axis=1) == 0):
         i = int(np.argmax(np.sum(np.abs(target) ** 2, axis=1) == 0))
         raise ValueError(f"target at alpha[{i}] = {alpha[i]!r} is identically zero")
@@ -118,7 +105,13 @@ def initial_transfer(K, alpha, target, *, n1: int, n2: int, order0=_ORDER0, weig
         names.append(("m2", j))
     A = np.stack(cols, axis=1)  # (nK, m)
     sw = np.sqrt(weights)[:, None]
-    gains = {"k0": np.zeros(na), "c0": np.zeros(na), "m0": np.zeros(na), "k1": np.zeros((na, n1)), "m2": np.zeros((na, n2))}
+    gains = {
+        "k0": np.zeros(na),
+        "c0": np.zeros(na),
+        "m0": np.zeros(na),
+        "k1": np.zeros((na, n1)),
+        "m2": np.zeros((na, n2)),
+    }
     Ar = np.concatenate([(A * sw).real, (A * sw).imag], 0)
     for a in range(na):
         b = np.concatenate([(target[a] * sw[:, 0]).real, (target[a] * sw[:, 0]).imag])
@@ -250,11 +243,10 @@ def fit_rheological_transfer(
     bad = [o for o in order0 if o not in _ORDER0]
     if bad:
         raise ValueError(f"order0 entries must be among {_ORDER0}, got {bad!r}")
-    for name, v in (("smoothness", smoothness), ("rate_weight", rate_weight)):
-        if not (np.isfinite(v) and v >= 0):
-            raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
-    if max_rate is not None and not (np.isfinite(max_rate) and max_rate > 0):
-        raise ValueError(f"max_rate must be > 0 or None, got {max_rate!r}")
+    check_nonnegative("smoothness", smoothness)
+    check_nonnegative("rate_weight", rate_weight)
+    if max_rate is not None:
+        check_positive("max_rate (or None)", max_rate)
     if init is None:
         init = initial_transfer(K, alpha, target, n1=n1, n2=n2, order0=order0, weights=weights)
     elif isinstance(init, dict):
@@ -266,7 +258,8 @@ def fit_rheological_transfer(
     if init.alpha.shape != alpha.shape or not np.allclose(np.asarray(init.alpha), alpha, rtol=0, atol=1e-12):
         raise ValueError(f"init.alpha {np.asarray(init.alpha)!r} must equal the target alpha grid {alpha!r}")
 
-    Kj, aj, Tj, wj = jnp.asarray(K), jnp.asarray(alpha), jnp.asarray(target), jnp.asarray(weights)
+    Kj, aj, Tj = jnp.asarray(K), jnp.asarray(alpha), jnp.asarray(target)
+    wj = jnp.broadcast_to(jnp.asarray(weights), Tj.shape)  # explicit (nK,) -> (na, nK)
     tnorm = jnp.sum(wj * jnp.abs(Tj) ** 2, axis=1)
     params0 = _split(init, order0)
     gain_names = [n for n in params0 if not n.endswith("_raw")]
@@ -311,7 +304,9 @@ def fit_rheological_transfer(
         return total
 
     res = jax.jit(
-        lambda p: minimise(loss, p, optimiser=optax.adam(learning_rate), steps=steps, lbfgs_steps=lbfgs_steps, gtol=gtol)
+        lambda p: minimise(
+            loss, p, optimiser=optax.adam(learning_rate), steps=steps, lbfgs_steps=lbfgs_steps, gtol=gtol
+        )
     )(params0)
     fitted = _build(res.params, init)
     return RheologyFit(fitted, fit_quality(fitted, K, alpha, target), data_loss(res.params), res)

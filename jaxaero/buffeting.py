@@ -44,8 +44,9 @@ from jaxtyping import Array, Complex, Float
 from ._validate import check_positive
 from .aero.admittance import TabulatedAdmittance, davenport_admittance_squared, sears
 from .aero.derivatives import AbstractFlutterDerivatives
-from .aero.rational import RationalFlutterDerivatives, RationalFunctionApproximation, fd_to_matrices
-from .forces.base import AbstractForceModel, linearise
+from .aero.rational import fd_to_matrices
+from .conventions import inverse_reduced_velocity, reduced_frequency
+from .forces.base import AbstractForceModel, AbstractLinearForceModel, linearise
 from .structure import AbstractStructure
 from .wind.coherence import AbstractCoherence, node_positions
 from .wind.spectra import AbstractSpectrum
@@ -60,6 +61,7 @@ __all__ = [
     "NoSelfExcited",
     "LinearisedSelfExcited",
     "FlutterDerivativeSelfExcited",
+    "StateSpaceSelfExcited",
     "BuffetingAerodynamics",
     "BuffetingResponse",
     "buffeting_response",
@@ -114,7 +116,7 @@ class SearsAdmittance(AbstractAdmittance):
 
     def __call__(self, f, U, B):
         f = jnp.asarray(f, dtype=float)
-        k = math.pi * f * B / U
+        k = 0.5 * reduced_frequency(2 * math.pi * f, U, B)  # Sears' k = ω (B/2) / U = K / 2
         s = sears(k)[..., None, None]
         mask = jnp.asarray(_force_mask(self.forces))
         return jnp.where(mask, s, jnp.ones_like(s)) * jnp.ones((3, 3))
@@ -132,7 +134,7 @@ class DavenportAdmittance(AbstractAdmittance):
 
     def __call__(self, f, U, B):
         f = jnp.asarray(f, dtype=float)
-        chi = jnp.sqrt(davenport_admittance_squared(f * B / U))[..., None, None]
+        chi = jnp.sqrt(davenport_admittance_squared(inverse_reduced_velocity(f, U, B)))[..., None, None]
         mask = jnp.asarray(_force_mask(self.forces))
         out = jnp.where(mask, chi, jnp.ones_like(chi)) * jnp.ones((3, 3))
         return out.astype(jnp.result_type(out, jnp.complex64))
@@ -147,11 +149,12 @@ class TabulatedAdmittanceModel(AbstractAdmittance):
     def __check_init__(self):
         if tuple(self.table.values.shape[1:]) != (3, 3):
             raise ValueError(
-                f"TabulatedAdmittanceModel.table: values must have shape (nK, 3, 3), got {tuple(self.table.values.shape)}"
+                f"TabulatedAdmittanceModel.table: values must have "
+                f"shape (nK, 3, 3), got {tuple(self.table.values.shape)}"
             )
 
     def __call__(self, f, U, B):
-        K = 2 * math.pi * jnp.asarray(f, dtype=float) * B / U
+        K = reduced_frequency(2 * math.pi * jnp.asarray(f, dtype=float), U, B)
         return self.table(K)
 
 
@@ -188,6 +191,25 @@ class LinearisedSelfExcited(AbstractSelfExcited):
         return lin.stiffness + 1j * w * lin.damping
 
 
+class StateSpaceSelfExcited(AbstractSelfExcited):
+    """Self-excited forces of a linear force model from its realisation
+    (:meth:`jaxaero.forces.base.AbstractLinearForceModel.state_space`):
+    ``Q(iω) = K_a + iω C_a − ω² M_a + Σ_l E_l iω/(iω + λ_l)`` at the mean speed U — exact for harmonic
+    motion, lag states included (for an LU model: the FDs of its RFA)."""
+
+    model: AbstractLinearForceModel
+
+    def __check_init__(self):
+        if not isinstance(self.model, AbstractLinearForceModel):
+            raise ValueError(
+                f"StateSpaceSelfExcited.model must be an "
+                f"AbstractLinearForceModel, got {type(self.model).__name__}"
+            )
+
+    def section_matrix(self, f, U):
+        return self.model.state_space(U).transfer(2 * math.pi * jnp.asarray(f, dtype=float))
+
+
 class FlutterDerivativeSelfExcited(AbstractSelfExcited):
     """Self-excited forces from 18 flutter derivatives (scanlan-up, :mod:`jaxaero.conventions`):
     ``Q = ½ρU²K² S (S_FD(K) + i D_FD(K)) T`` at ``K = 2πfB/U`` with S = diag(B, B, B²), T = diag(1/B, 1/B, 1).
@@ -209,13 +231,14 @@ class FlutterDerivativeSelfExcited(AbstractSelfExcited):
         check_positive("rho", self.rho, "FlutterDerivativeSelfExcited.")
 
     def section_matrix(self, f, U):
-        K = 2 * math.pi * jnp.asarray(f, dtype=float) * self.B / U
+        K = reduced_frequency(2 * math.pi * jnp.asarray(f, dtype=float), U, self.B)
         stiff, damp = fd_to_matrices(self.derivatives(K))
         one = jnp.ones_like(self.B)
         S = jnp.stack([self.B, self.B, self.B**2])
         T = jnp.stack([1 / self.B, 1 / self.B, one])
         fac = (0.5 * self.rho * U**2 * K**2)[..., None, None]
-        return fac * S[:, None] * (stiff + 1j * damp) * T[None, :]
+        S, T = jnp.broadcast_to(S[:, None], stiff.shape), jnp.broadcast_to(T[None, :], stiff.shape)  # explicit
+        return fac * S * (stiff + 1j * damp) * T
 
 
 # ------------------------------------------------------------------------------------------------
@@ -231,9 +254,11 @@ class BuffetingAerodynamics(eqx.Module):
             quasi-steady buffeting matrix B_w(U) (:func:`jaxaero.forces.base.linearise`).
         B: chord (m), for the reduced frequency of the admittance.
         admittance: :class:`AbstractAdmittance` (default unit).
-        self_excited: :class:`AbstractSelfExcited`; default ``LinearisedSelfExcited(model)`` (the model's
-            own motion terms; zero for ST/LST), or, for a model with lag states (an LU model, which
-            carries its RFA), the flutter derivatives of that RFA (exact for harmonic motion).
+        self_excited: :class:`AbstractSelfExcited`; default, for a linear model
+            (:class:`~jaxaero.forces.base.AbstractLinearForceModel`: LST, LQS, linearised CQS, MQS, LU, …),
+            ``StateSpaceSelfExcited(model)`` (its realisation, lag states included: exact for harmonic
+            motion), otherwise ``LinearisedSelfExcited(model)`` (the tangent of a memoryless model's
+            motion terms; zero for ST).
     """
 
     model: AbstractForceModel
@@ -248,11 +273,8 @@ class BuffetingAerodynamics(eqx.Module):
         self.B = jnp.asarray(B, dtype=float)
         self.admittance = UnitAdmittance() if admittance is None else admittance
         if self_excited is None:
-            rfa = getattr(model, "rfa", None)
-            if isinstance(rfa, RationalFunctionApproximation):  # lag states: not memoryless
-                self_excited = FlutterDerivativeSelfExcited(RationalFlutterDerivatives(rfa), model.B, model.rho)
-            else:
-                self_excited = LinearisedSelfExcited(model)
+            linear = isinstance(model, AbstractLinearForceModel)
+            self_excited = StateSpaceSelfExcited(model) if linear else LinearisedSelfExcited(model)
         self.self_excited = self_excited
 
     def __check_init__(self):

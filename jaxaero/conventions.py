@@ -11,7 +11,12 @@ Reduced quantities (``B`` deck chord [m], ``U`` mean speed [m/s], ``omega`` circ
 
 * ``K = B omega / U`` (Scanlan reduced frequency),
 * ``V* = U / (f B) = 2 pi / K`` (Zasso reduced velocity, D10/D13),
-* ``V*_omega = U / (omega B) = 1 / K``.
+* ``V*_omega = U / (omega B) = 1 / K``,
+* and back: ``U = V* f B``, ``f = U / (V* B)``.
+
+Call sites use these helpers (:func:`reduced_frequency`, :func:`reduced_velocity`,
+:func:`inverse_reduced_velocity`, :func:`vstar_to_K`, :func:`speed_from_reduced_velocity`,
+:func:`frequency_from_reduced_velocity`) instead of re-deriving the relations inline.
 
 Flutter-derivative arrays
 -------------------------
@@ -54,6 +59,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
+from jaxaero._validate import check_choice, check_positive
+
 __all__ = [
     "DOF_Y",
     "DOF_Z",
@@ -66,6 +73,9 @@ __all__ = [
     "reduced_frequency",
     "reduced_velocity",
     "reduced_velocity_omega",
+    "inverse_reduced_velocity",
+    "speed_from_reduced_velocity",
+    "frequency_from_reduced_velocity",
     "vstar_to_K",
     "K_to_vstar",
     "check_convention",
@@ -99,6 +109,29 @@ def reduced_velocity(f: ArrayLike, U: ArrayLike, B: ArrayLike) -> Array:
 def reduced_velocity_omega(omega: ArrayLike, U: ArrayLike, B: ArrayLike) -> Array:
     """Circular reduced velocity ``V*_omega = U / (omega B) = 1/K``."""
     return jnp.asarray(U) / (jnp.asarray(omega) * jnp.asarray(B))
+
+
+def inverse_reduced_velocity(f: ArrayLike, U: ArrayLike, B: ArrayLike) -> Array:
+    """``1/V* = f B / U = K / (2 pi)`` (f Hz, U m/s, B m; dimensionless), e.g. the argument of
+    Davenport's admittance."""
+    return jnp.asarray(f) * jnp.asarray(B) / jnp.asarray(U)
+
+
+def speed_from_reduced_velocity(vstar, f, B):
+    """Mean wind speed ``U = V* f B`` (m/s) at the reduced velocity ``V*`` (-), frequency f (Hz), chord B (m).
+
+    The operands are combined as given (no conversion): Python/NumPy inputs give a Python/NumPy result
+    in their own precision (for host-side set-up), JAX inputs a JAX array (inside jit/grad).
+    """
+    return vstar * f * B
+
+
+def frequency_from_reduced_velocity(vstar, U, B):
+    """Frequency ``f = U / (V* B)`` (Hz) at the reduced velocity ``V*`` (-), speed U (m/s), chord B (m).
+
+    Operands are combined as given, as in :func:`speed_from_reduced_velocity`.
+    """
+    return U / (vstar * B)
 
 
 def vstar_to_K(vstar: ArrayLike) -> Array:
@@ -137,12 +170,7 @@ _ZASSO_INV = np.argsort(_ZASSO_SRC, axis=1)
 
 def check_convention(convention: str) -> str:
     """Return ``convention`` if it is a known flutter-derivative tag, else raise ``ValueError``."""
-    if convention not in FD_CONVENTIONS:
-        raise ValueError(
-            f"Unknown flutter-derivative convention {convention!r}; valid conventions: "
-            f"{', '.join(map(repr, FD_CONVENTIONS))}."
-        )
-    return convention
+    return check_choice("convention", convention, FD_CONVENTIONS, what="flutter-derivative convention")
 
 
 def fd_names(convention: str = CANONICAL_CONVENTION) -> list[str]:
@@ -164,9 +192,7 @@ def _zasso_scale(K: Array) -> Array:
 
 
 def _check_K(K: Array) -> Array:
-    from jaxaero.aero.special import check_positive
-
-    return check_positive(K, "K (reduced frequency)")
+    return check_positive("K (reduced frequency)", K, traced="error")
 
 
 def from_canonical(values: ArrayLike, K: ArrayLike, convention: str) -> Array:
@@ -177,7 +203,7 @@ def from_canonical(values: ArrayLike, K: ArrayLike, convention: str) -> Array:
     if convention == "scanlan-up":
         return values
     if convention == "simiu-scanlan":
-        return values * jnp.asarray(_SIMIU_SIGN, dtype=values.dtype)
+        return values * jnp.broadcast_to(jnp.asarray(_SIMIU_SIGN, dtype=values.dtype), values.shape)
     K = _check_K(jnp.asarray(K, dtype=jnp.result_type(values, float)))
     return _from_zasso_core(values, K)
 
@@ -187,7 +213,8 @@ def _from_zasso_core(values, K):
     permuted = jnp.take_along_axis(
         values, jnp.broadcast_to(jnp.asarray(_ZASSO_SRC), values.shape), axis=-1
     )
-    return permuted * _zasso_scale(K)
+    permuted, scale = jnp.broadcast_arrays(permuted, _zasso_scale(K))  # explicit: K (...) vs (..., 3, 6)
+    return permuted * scale
 
 
 def to_canonical(values: ArrayLike, K: ArrayLike, convention: str) -> Array:
@@ -198,14 +225,15 @@ def to_canonical(values: ArrayLike, K: ArrayLike, convention: str) -> Array:
     if convention == "scanlan-up":
         return values
     if convention == "simiu-scanlan":
-        return values * jnp.asarray(_SIMIU_SIGN, dtype=values.dtype)
+        return values * jnp.broadcast_to(jnp.asarray(_SIMIU_SIGN, dtype=values.dtype), values.shape)
     K = _check_K(jnp.asarray(K, dtype=jnp.result_type(values, float)))
     return _to_zasso_inverse_core(values, K)
 
 
 @jax.jit
 def _to_zasso_inverse_core(values, K):
-    unscaled = values / _zasso_scale(K)
+    values, scale = jnp.broadcast_arrays(values, _zasso_scale(K))  # explicit: K (...) vs (..., 3, 6)
+    unscaled = values / scale
     return jnp.take_along_axis(
         unscaled, jnp.broadcast_to(jnp.asarray(_ZASSO_INV), unscaled.shape), axis=-1
     )

@@ -37,10 +37,12 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float, Int
 
+from ._results import RESULTS, maybe_throw, status_name
 from .forces.base import AbstractForceModel
-from .simulate import DIVERGED, NONFINITE, STATUS_MESSAGES, SUCCESS, CoupledStep, _matvec
+from .simulate import CoupledStep, _matvec, _nested_scan
 from .structure import AbstractStructure
 from .wind.deterministic import AbstractWind
 from .wind.stochastic import SpectralRepresentation
@@ -52,11 +54,11 @@ __all__ = [
     "member_statistics",
     "run_ensemble",
     "welch_frequencies",
-    "SUCCESS",
-    "DIVERGED",
-    "NONFINITE",
-    "STATUS_MESSAGES",
+    "TIME_DOMAIN_STATUSES",
 ]
+
+#: The statuses a time-domain member can end with (names of :class:`jaxaero._results.RESULTS` items).
+TIME_DOMAIN_STATUSES = ("successful", "diverged", "nonfinite", "out_of_range")
 
 
 class MemberStatistics(eqx.Module):
@@ -68,7 +70,8 @@ class MemberStatistics(eqx.Module):
         eta_mean, eta_std, eta_max, eta_min: (…, modes).
         q_psd: (…, nodes, 3, nperseg//2 + 1) one-sided Welch PSD in Hz of q [m²/Hz, rad²/Hz].
         n_segments: Welch segments averaged.
-        status: SUCCESS / DIVERGED / NONFINITE (:mod:`jaxaero.simulate`); diverged_step (−1 if none).
+        status: a :class:`~jaxaero._results.RESULTS` item (``successful``, ``diverged``, ``nonfinite``,
+            ``out_of_range``; batched with the leading axes); diverged_step (−1 if none).
     """
 
     count: Int[Array, "..."]
@@ -82,7 +85,7 @@ class MemberStatistics(eqx.Module):
     eta_min: Float[Array, "... modes"]
     q_psd: Float[Array, "... nodes 3 nf"]
     n_segments: Int[Array, "..."]
-    status: Int[Array, "..."]
+    status: RESULTS
     diverged_step: Int[Array, "..."]
 
     @property
@@ -119,7 +122,7 @@ def _moments_merge(acc, block):
     n, mean, m2, mx, mn = acc
     b = block.shape[0]
     bmean = jnp.mean(block, axis=0)
-    bm2 = jnp.sum((block - bmean) ** 2, axis=0)
+    bm2 = jnp.sum((block - bmean[None, :]) ** 2, axis=0)
     tot = n + b
     delta = bmean - mean
     mean_new = mean + delta * (b / tot)
@@ -145,11 +148,17 @@ def streaming_statistics(
     eta0=None,
     eta_dot0=None,
     divergence_limit: tuple[float, float] = (50.0, 1.0),
+    checkpoint: bool = False,
+    throw: bool = False,
 ) -> MemberStatistics:
     """One coupled run (as :func:`jaxaero.simulate.simulate`) returning streaming statistics of the
     samples k = discard_steps … n_steps − 1 instead of the trajectory.  Pure: ``jit``, ``vmap`` and
     ``grad`` (through the scan) apply.  ``nperseg`` (even) is the Welch segment length in samples; the
-    statistics window must hold at least one segment."""
+    statistics window must hold at least one segment.  ``checkpoint=True`` runs every Welch half-segment
+    block (nperseg/2 steps, and the discarded start in chunks of that length) under ``jax.checkpoint``:
+    reverse-mode memory O(n/nperseg + nperseg) instead of O(n), same numbers.  ``throw=True`` raises on a
+    non-successful status
+    (``equinox.error_if``) instead of returning it."""
     if not (float(dt) > 0):
         raise ValueError(f"dt must be > 0, got {dt!r}")
     n_steps = _check_int("n_steps", n_steps, 1)
@@ -177,7 +186,8 @@ def streaming_statistics(
     n_q = 3 * n_nodes
 
     if discard_steps:
-        carry, _ = jax.lax.scan(lambda c, _: (step(c)[0], None), carry, None, length=discard_steps)
+        carry, _ = _nested_scan(lambda c, _: (step(c)[0], None), carry, discard_steps, 1,
+                                checkpoint=hop if checkpoint else None)
 
     window = (0.5 - 0.5 * jnp.cos(2 * jnp.pi * jnp.arange(nperseg) / nperseg)).astype(dtype)
     scale = dt / jnp.sum(window**2)
@@ -186,6 +196,9 @@ def streaming_statistics(
 
     def block_scan(c, length):
         return jax.lax.scan(lambda cc, _: step(cc), c, None, length=length)
+
+    if checkpoint:
+        block_scan = jax.checkpoint(block_scan, static_argnums=(1,))
 
     big = jnp.asarray(jnp.inf, dtype)
     mom0 = (jnp.asarray(0, dtype), jnp.zeros(n_ch, dtype), jnp.zeros(n_ch, dtype),
@@ -200,9 +213,9 @@ def streaming_statistics(
         sim, blk = block_scan(sim, hop)
         mom = _moments_merge(mom, blk)
         seg = jnp.concatenate([prev, blk[:, :n_q]], axis=0)  # (nperseg, n_q)
-        seg = seg - jnp.mean(seg, axis=0)
+        seg = seg - jnp.mean(seg, axis=0, keepdims=True)
         X = jnp.fft.rfft(seg * window[:, None], axis=0)
-        psd = psd + (jnp.abs(X) ** 2).T * scale * onesided
+        psd = psd + (jnp.abs(X) ** 2).T * scale * onesided[None, :]
         return (sim, mom, blk[:, :n_q], psd), None
 
     (carry, mom, _, psd), _ = jax.lax.scan(outer, (carry, mom, blk[:, :n_q], psd0), None, length=n_blocks - 1)
@@ -212,6 +225,7 @@ def streaming_statistics(
     n_seg = n_blocks - 1
     psd = psd / n_seg
     _, status, div_step, _, _ = carry
+    status = maybe_throw(status, throw, "streaming_statistics")
     count, mean, m2, mx, mn = mom
     std = jnp.sqrt(m2 / count)
     q = lambda a: a[:n_q].reshape(n_nodes, 3)  # noqa: E731
@@ -235,6 +249,8 @@ def member_statistics(
     discard_steps: int = 0,
     nperseg: int = 1024,
     divergence_limit: tuple[float, float] = (50.0, 1.0),
+    checkpoint: bool = False,
+    throw: bool = False,
 ) -> MemberStatistics:
     """One ensemble member: field ``generator.sample(key, U)`` then :func:`streaming_statistics`.
     ``dt`` defaults to the generator's; ``n_steps`` to the whole record.  Vmappable over key, U and any
@@ -245,7 +261,8 @@ def member_statistics(
         n_steps = int(math.floor((generator.n_samples - 1) * generator.dt / dt + 1e-9))
     wind = generator.sample(key, U)
     return streaming_statistics(structure, model, wind, dt=dt, n_steps=n_steps, discard_steps=discard_steps,
-                                nperseg=nperseg, divergence_limit=divergence_limit)
+                                nperseg=nperseg, divergence_limit=divergence_limit, checkpoint=checkpoint,
+                                throw=throw)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -267,13 +284,18 @@ class EnsembleResult(eqx.Module):
 
     @property
     def ok(self) -> np.ndarray:
-        """(n_U, n_samples) True where the member finished with SUCCESS."""
-        return np.asarray(self.stats.status) == SUCCESS
+        """(n_U, n_samples) True where the member finished with ``RESULTS.successful``."""
+        return np.asarray(self.stats.status == RESULTS.successful)
+
+    def status_names(self) -> np.ndarray:
+        """(n_U, n_samples) array of status names ("successful", "diverged", …)."""
+        return np.asarray(status_name(self.stats.status))
 
     def status_counts(self) -> list[dict]:
-        """Per speed, the number of members with each status message."""
-        st = np.asarray(self.stats.status)
-        return [{STATUS_MESSAGES[c]: int((row == c).sum()) for c in STATUS_MESSAGES} for row in st]
+        """Per speed, the number of members with each time-domain status, keyed by name
+        (:data:`TIME_DOMAIN_STATUSES`)."""
+        names = self.status_names()
+        return [{n: int((row == n).sum()) for n in TIME_DOMAIN_STATUSES} for row in names]
 
     def q_std(self, z: float = 1.96):
         """Ensemble σ of q per speed over successful members, ``sqrt(mean_i σ_i²)``, and its Monte Carlo
@@ -361,6 +383,7 @@ def run_ensemble(
     devices="all",
     progress: bool = False,
     divergence_limit: tuple[float, float] = (50.0, 1.0),
+    throw: bool = False,
 ) -> EnsembleResult:
     """Monte Carlo ensemble of ``n_samples`` members at every mean speed in ``U``.
 
@@ -369,7 +392,9 @@ def run_ensemble(
     batch runs in chunks of ``chunk_size`` (rounded up to a multiple of the device count; the last chunk
     padded and trimmed), each chunk sharded over ``devices`` ("all": every visible device when there are
     several; None: default device; or a list).  Statistics per member; a diverging member (e.g. beyond
-    flutter) gets its own status without affecting the others.  Returns :class:`EnsembleResult`.
+    flutter) gets its own status without affecting the others.  Returns :class:`EnsembleResult`;
+    ``throw=True`` instead raises ``ValueError`` (after the whole batch ran) when any member did not
+    succeed, with the per-speed status counts.
     """
     n_samples = _check_int("n_samples", n_samples, 1)
     chunk_size = _check_int("chunk_size", chunk_size, 1)
@@ -401,8 +426,6 @@ def run_ensemble(
     options = (n_steps, dt_run, discard_steps, nperseg, tuple(float(v) for v in divergence_limit))
     batched = lambda kd, uu: _batched_members(structure, model, generator, kd, uu.astype(dtype), options)  # noqa: E731
     if devs is not None:
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
         mesh = Mesh(np.asarray(devs), ("batch",))
         sharding = NamedSharding(mesh, PartitionSpec("batch"))
     bar = _Progress(total, progress)
@@ -425,4 +448,7 @@ def run_ensemble(
         bar.update(stop - start)
     wall = time.perf_counter() - t0
     stats = jax.tree_util.tree_map(lambda *a: np.concatenate(a).reshape((n_U, n_samples) + a[0].shape[1:]), *outs)
-    return EnsembleResult(U, stats, welch_frequencies(nperseg, dt_run), wall)
+    result = EnsembleResult(U, stats, welch_frequencies(nperseg, dt_run), wall)
+    if throw and not result.ok.all():
+        raise ValueError(f"run_ensemble: not every member succeeded; status counts per speed {result.status_counts()}")
+    return result

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._validate import check_finite, check_positive
-from .forces.base import Kinematics
+from .kinematics import Kinematics
 
 
 class HarmonicMotion(eqx.Module):

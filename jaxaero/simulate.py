@@ -13,9 +13,15 @@ added mass is small next to the structural mass (always so for bridge decks, ρB
 not be for added mass comparable to the structure's).  Forced-motion run: prescribed q(t) and wind →
 forces, with the internal aerodynamic states integrated the same way.
 
-Divergence (a section displacement beyond ``divergence_limit`` or a non-finite state) is reported as a
-status; the state is frozen at its last valid value, so a diverging sample in a ``vmap`` batch never
-poisons its neighbours with NaN.  Everything is a pure function of its inputs: ``jax.jit``, ``jax.vmap``
+Both drivers step with the one integrator :func:`jaxaero.integrate.rk4_step` and hand the force model
+the time ``t`` of each stage (protocol v2, :mod:`jaxaero.forces.base`); the wind is sampled once per
+stage with its exact rates.
+
+Divergence (a section displacement beyond ``divergence_limit`` or a non-finite state) and inputs outside
+the model's domain are reported as a status, an item of :class:`jaxaero._results.RESULTS`
+(``successful``, ``diverged``, ``nonfinite``, ``out_of_range``; ``throw=True`` raises instead); the
+state is frozen at its last valid value, so a diverging sample in a ``vmap`` batch never poisons its
+neighbours with NaN.  Everything is a pure function of its inputs: ``jax.jit``, ``jax.vmap``
 and ``jax.grad`` work through both drivers (tests prove each).
 """
 
@@ -26,21 +32,12 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
+from ._results import RESULTS, maybe_throw
+from ._results import where as status_where
 from .forces.base import AbstractForceModel, Kinematics, prepare
+from .integrate import rk4_step
 from .structure import AbstractStructure, ModalStructure
 from .wind.deterministic import AbstractWind
-
-#: Status codes of a run.
-SUCCESS = 0
-DIVERGED = 1  # a displacement exceeded the divergence limit
-NONFINITE = 2  # the integrator produced a non-finite state
-OUT_OF_RANGE = 3  # the force model's inputs left its domain (e.g. angle of attack beyond a table)
-STATUS_MESSAGES = {
-    SUCCESS: "success",
-    DIVERGED: "diverged (limit exceeded)",
-    NONFINITE: "non-finite state",
-    OUT_OF_RANGE: "model input out of range (e.g. angle of attack beyond the coefficient table)",
-}
 
 
 class SimulationResult(eqx.Module):
@@ -48,7 +45,8 @@ class SimulationResult(eqx.Module):
 
     Fields: ``t`` (n_save,) s; ``eta``/``eta_dot`` (n_save, n_modes) generalised coordinates and
     velocities; ``q`` (n_save, n_nodes, 3) section displacements (y, z, θ); ``forces`` (n_save, n_nodes, 3)
-    section forces (D, L, M) per unit length; ``status`` (SUCCESS, DIVERGED, NONFINITE or OUT_OF_RANGE);
+    section forces (D, L, M) per unit length; ``status`` a :class:`~jaxaero._results.RESULTS` item
+    (``successful``, ``diverged``, ``nonfinite`` or ``out_of_range``; batched under ``vmap``);
     ``diverged_step`` step index at which the run diverged (−1 if it did not); ``final_eta``,
     ``final_eta_dot``, ``final_state`` the state after the last step.
     """
@@ -58,7 +56,7 @@ class SimulationResult(eqx.Module):
     eta_dot: Float[Array, "save modes"]
     q: Float[Array, "save nodes 3"]
     forces: Float[Array, "save nodes 3"]
-    status: Int[Array, ""]
+    status: RESULTS
     diverged_step: Int[Array, ""]
     final_eta: Float[Array, " modes"]
     final_eta_dot: Float[Array, " modes"]
@@ -66,39 +64,34 @@ class SimulationResult(eqx.Module):
 
     @property
     def ok(self):
-        return self.status == SUCCESS
+        """Bool array: the run finished with ``RESULTS.successful``."""
+        return self.status == RESULTS.successful
 
 
 class ForcedMotionResult(eqx.Module):
     """Saved samples of a forced-motion run: ``t`` (n_save,), ``q``/``qdot`` (n_save, 3) prescribed
-    motion, ``forces`` (n_save, 3) section forces (D, L, M) per unit length, ``final_state``."""
+    motion, ``forces`` (n_save, 3) section forces (D, L, M) per unit length, ``final_state``, and
+    ``status`` (:class:`~jaxaero._results.RESULTS`: ``successful``, ``out_of_range`` if the model's inputs
+    left its domain at some step, ``nonfinite`` if a force or state became non-finite; the first failure
+    is kept; values are not frozen)."""
 
     t: Float[Array, " save"]
     q: Float[Array, "save 3"]
     qdot: Float[Array, "save 3"]
     forces: Float[Array, "save 3"]
     final_state: object
+    status: RESULTS
 
-
-def _tree_axpy(x, a, y):
-    return jax.tree_util.tree_map(lambda xi, yi: xi + a * yi, x, y)
-
-
-def _rk4(f, t, x, dt):
-    """One classical RK4 step of ẋ = f(t, x) for a pytree x; also returns f's auxiliary output at (t, x)."""
-    k1, aux = f(t, x)
-    k2, _ = f(t + dt / 2, _tree_axpy(x, dt / 2, k1))
-    k3, _ = f(t + dt / 2, _tree_axpy(x, dt / 2, k2))
-    k4, _ = f(t + dt, _tree_axpy(x, dt, k3))
-    new = jax.tree_util.tree_map(lambda xi, a, b, c, d: xi + dt / 6 * (a + 2 * b + 2 * c + d), x, k1, k2, k3, k4)
-    return new, aux
+    @property
+    def ok(self):
+        return self.status == RESULTS.successful
 
 
 def _matvec(a, x):
     """a @ x; for tiny matrices a fused broadcast-multiply-sum, which XLA on CPU runs far faster than a
     dot call inside a scan step."""
     if a.size <= 1024:
-        return jnp.sum(a * x, axis=-1)
+        return jnp.sum(a * x[..., None, :], axis=-1)  # explicit: (m, n) * (1, n)
     return a @ x
 
 
@@ -111,9 +104,27 @@ def _check_run(n_steps, save_every, dt):
         raise ValueError(f"dt must be > 0, got {dt!r}")
 
 
-def _nested_scan(step, carry, n_steps, save_every, unroll=1):
+def _check_checkpoint(checkpoint, save_every):
+    if checkpoint is None:
+        return None
+    if not isinstance(checkpoint, int) or isinstance(checkpoint, bool) or checkpoint < 1 or checkpoint % save_every:
+        raise ValueError(f"checkpoint must be None or a positive int multiple of save_every={save_every} "
+                         f"(time steps per checkpointed chunk), got {checkpoint!r}")
+    return checkpoint
+
+
+def _nested_scan(step, carry, n_steps, save_every, unroll=1, checkpoint=None):
     """Scan ``step`` n_steps times, saving its output every ``save_every`` steps (memory ∝ n_steps/save_every);
-    ``unroll`` steps per loop iteration."""
+    ``unroll`` steps per loop iteration.
+
+    ``checkpoint`` = c (time steps, a multiple of ``save_every``): the scan runs as an outer scan over
+    ⌊n/c⌋ chunks of c steps (and one tail chunk of the remainder), each chunk wrapped in
+    ``jax.checkpoint`` (no residual saved inside a chunk).  The forward pass is the same sequence of
+    operations (same numbers); reverse mode then keeps only the carry at each chunk boundary and
+    recomputes one chunk at a time, so the memory of ``jax.grad`` through the run grows as
+    O(n/c · |carry| + c · |step residuals| + n/save_every · |outputs|) instead of O(n · |step residuals|)
+    — ∝ √n for c ≈ √n (the saved outputs themselves, a few floats per saved sample, stay O(n)).
+    """
 
     def block(c, _):
         c, out = step(c, None)
@@ -122,7 +133,28 @@ def _nested_scan(step, carry, n_steps, save_every, unroll=1):
                                 unroll=min(unroll, save_every - 1))
         return c, out
 
-    return jax.lax.scan(block, carry, None, length=n_steps // save_every, unroll=unroll if save_every == 1 else 1)
+    n_blocks = n_steps // save_every
+    block_unroll = unroll if save_every == 1 else 1
+    if checkpoint is None or checkpoint >= n_steps:
+        return jax.lax.scan(block, carry, None, length=n_blocks, unroll=block_unroll)
+
+    per_chunk = checkpoint // save_every  # saved samples per chunk
+    n_chunks, tail = divmod(n_blocks, per_chunk)
+
+    def run_chunk(length):
+        @jax.checkpoint
+        def chunk(c):
+            return jax.lax.scan(block, c, None, length=length, unroll=min(block_unroll, length))
+
+        return chunk
+
+    body = run_chunk(per_chunk)
+    carry, outs = jax.lax.scan(lambda c, _: body(c), carry, None, length=n_chunks)
+    outs = jax.tree_util.tree_map(lambda y: y.reshape((n_chunks * per_chunk,) + y.shape[2:]), outs)
+    if tail:
+        carry, rest = run_chunk(tail)(carry)
+        outs = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), outs, rest)
+    return carry, outs
 
 
 class CoupledStep(eqx.Module):
@@ -131,7 +163,10 @@ class CoupledStep(eqx.Module):
 
     ``carry = init(eta0, eta_dot0)``; ``carry, (eta, eta_dot, F) = step(carry)`` advances one step and
     returns the state and section forces at the *start* of the step.  The carry is
-    ``((eta, eta_dot, aero_state), status, diverged_step, step_index, eta_ddot)``.
+    ``((eta, eta_dot, aero_state), status, diverged_step, step_index, eta_ddot)`` with ``status`` a
+    :class:`~jaxaero._results.RESULTS` item (the first failure is kept).  One classical RK4 step
+    (:func:`jaxaero.integrate.rk4_step`); for a model with ``uses_acceleration`` the stage accelerations are
+    chained (static branch), and a :class:`~jaxaero.structure.ModalStructure` takes the diagonal fast path.
     """
 
     structure: AbstractStructure
@@ -181,13 +216,14 @@ class CoupledStep(eqx.Module):
             eta, eta_dot, s = x
             kin = kinematics(eta, eta_dot, acc)
             w = sample(t)
-            F = self.model.forces(s, kin, w)
+            F = self.model.forces(s, t, kin, w)
             if self.stiffness_diag is not None:
-                free = -self.stiffness_diag * eta - self.damping_diag * eta_dot
+                k_d, c_d = (jnp.broadcast_to(a, eta.shape) for a in (self.stiffness_diag, self.damping_diag))
+                free = -k_d * eta - c_d * eta_dot
             else:
                 free = _matvec(A, jnp.concatenate([eta, eta_dot]))[n_modes:]
             eta_ddot = free + _matvec(G, F.reshape(-1))
-            return (eta_dot, eta_ddot, self.model.state_derivative(s, kin, w)), F, eta_ddot
+            return (eta_dot, eta_ddot, self.model.state_derivative(s, t, kin, w)), F, eta_ddot
 
         return dtype, phi, kinematics, sample, rhs
 
@@ -198,7 +234,7 @@ class CoupledStep(eqx.Module):
         s0 = self.model.init(kinematics(eta0, eta_dot0, acc), sample(t0))
         for _ in range(2):  # fixed-point estimate of the initial acceleration (exact for q̈-free models)
             acc = rhs(t0, (eta0, eta_dot0, s0), acc)[2]
-        return ((eta0, eta_dot0, s0), jnp.asarray(SUCCESS), jnp.asarray(-1), jnp.asarray(0), acc)
+        return ((eta0, eta_dot0, s0), RESULTS.successful, jnp.asarray(-1), jnp.asarray(0), acc)
 
     def step(self, carry):
         dtype, phi, kinematics, sample, rhs = self._parts()
@@ -206,38 +242,29 @@ class CoupledStep(eqx.Module):
         limit = jnp.array([self.divergence_limit[0], self.divergence_limit[0], self.divergence_limit[1]], dtype)
         x, status, div_step, k, acc = carry
         t = (k * dt).astype(dtype)
-        # Classical RK4; a model that reads section accelerations gets, at each stage, the modal
-        # acceleration of the previous stage (explicit, one-stage lag; exact for q̈-free models).
+        # Classical RK4 (jaxaero.integrate); a model that reads section accelerations gets, at each stage,
+        # the modal acceleration of the previous stage (explicit, one-stage lag; exact for q̈-free models).
         if not self.model.uses_acceleration:  # static branch: no acceleration chain in the loop
             z = jnp.zeros_like(acc)
-            k1, F, _ = rhs(t, x, z)
-            in_domain = self.model.valid(x[2], kinematics(x[0], x[1], z), sample(t))
-            k2, _, _ = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k1), z)
-            k3, _, _ = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k2), z)
-            k4, _, _ = rhs(t + dt, _tree_axpy(x, dt, k3), z)
+            new, F, _ = rk4_step(rhs, t, x, dt, z, chain=False)
+            in_domain = self.model.valid(x[2], t, kinematics(x[0], x[1], z), sample(t))
             a4 = acc
         else:
-            k1, F, a1 = rhs(t, x, acc)
-            in_domain = self.model.valid(x[2], kinematics(x[0], x[1], acc), sample(t))
-            k2, _, a2 = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k1), a1)
-            k3, _, a3 = rhs(t + dt / 2, _tree_axpy(x, dt / 2, k2), a2)
-            k4, _, a4 = rhs(t + dt, _tree_axpy(x, dt, k3), a3)
-        new = jax.tree_util.tree_map(
-            lambda xi, a, b, c, d: xi + dt / 6 * (a + 2 * b + 2 * c + d), x, k1, k2, k3, k4
-        )
+            new, F, a4 = rk4_step(rhs, t, x, dt, acc, chain=True)
+            in_domain = self.model.valid(x[2], t, kinematics(x[0], x[1], acc), sample(t))
         eta_n, eta_dot_n, s_n = new
-        s_n = self.model.update(s_n, kinematics(eta_n, eta_dot_n, a4), sample(t + dt), dt)
+        s_n = self.model.update(s_n, t + dt, kinematics(eta_n, eta_dot_n, a4), sample(t + dt))
         new = (eta_n, eta_dot_n, s_n)
         finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(new)]))
         q_new = _matvec(phi, jnp.where(finite, eta_n, 0.0))
-        within = jnp.all(jnp.abs(q_new.reshape(n_nodes, 3)) <= limit)
-        fresh = status == SUCCESS
-        new_status = jnp.where(
+        within = jnp.all(jnp.abs(q_new.reshape(n_nodes, 3)) <= jnp.broadcast_to(limit, (n_nodes, 3)))
+        fresh = status == RESULTS.successful
+        new_status = status_where(
             fresh & ~in_domain,
-            OUT_OF_RANGE,
-            jnp.where(fresh & ~finite, NONFINITE, jnp.where(fresh & ~within, DIVERGED, status)),
+            RESULTS.out_of_range,
+            status_where(fresh & ~finite, RESULTS.nonfinite, status_where(fresh & ~within, RESULTS.diverged, status)),
         )
-        bad = new_status != SUCCESS
+        bad = new_status != RESULTS.successful
         x_next = jax.tree_util.tree_map(lambda a, b: jnp.where(bad, a, b), x, new)
         div_step = jnp.where(fresh & bad, k, div_step)
         acc_next = jnp.where(bad, acc, a4)
@@ -257,6 +284,8 @@ def simulate(
     save_every: int = 1,
     divergence_limit: tuple[float, float] = (50.0, 1.0),
     unroll: int = 1,
+    checkpoint: int | None = None,
+    throw: bool = False,
 ) -> SimulationResult:
     """Coupled aeroelastic run of ``structure`` under ``model`` forces in ``wind``.
 
@@ -273,6 +302,14 @@ def simulate(
             declared diverged.
         unroll: time steps per iteration of the compiled loop (static).  On CPU, 2–4 runs a long record
             10–15 % faster per step (fewer loop iterations) at the price of a longer compile; same result.
+        checkpoint: None (default) or c, time steps per checkpointed chunk (static; a multiple of
+            ``save_every``): the scan runs over chunks of c steps, each under ``jax.checkpoint``, so
+            reverse-mode gradients through the run store only chunk boundaries and recompute one chunk
+            at a time — memory ∝ n/c + c (∝ √n for c ≈ √n) instead of ∝ n, for ≈ one extra forward
+            pass of compute.  Same numbers as without (forward and gradients).
+        throw: if True, a non-successful status raises (``equinox.error_if``; an
+            ``EquinoxRuntimeError`` naming the failure); default False returns it in the result (so a
+            vmapped batch reports per-sample status).
 
     Returns:
         :class:`SimulationResult`.  ``jax.vmap`` over any array input (e.g. ``SteadyWind(U)``) works.
@@ -280,6 +317,7 @@ def simulate(
     _check_run(n_steps, save_every, dt)
     if not isinstance(unroll, int) or unroll < 1:
         raise ValueError(f"unroll must be a positive int, got {unroll!r}")
+    checkpoint = _check_checkpoint(checkpoint, save_every)
     wind.check_covers(n_steps * dt)
     n_modes = structure.n_modes
     dtype = structure.mode_shapes.dtype
@@ -288,10 +326,11 @@ def simulate(
     stepper = CoupledStep(structure, model, wind, float(dt), tuple(float(v) for v in divergence_limit))
     carry0 = stepper.init(eta0, eta_dot0)
     (xf, status, div_step, _, _), (eta, eta_dot, F) = _nested_scan(
-        lambda c, _: stepper.step(c), carry0, n_steps, save_every, unroll
+        lambda c, _: stepper.step(c), carry0, n_steps, save_every, unroll, checkpoint
     )
     t = (jnp.arange(n_steps // save_every) * (save_every * dt)).astype(dtype)
     q = jnp.einsum("nkm,sm->snk", structure.mode_shapes, eta)
+    status = maybe_throw(status, throw, "simulate")
     return SimulationResult(t, eta, eta_dot, q, F, status, div_step, xf[0], xf[1], xf[2])
 
 
@@ -304,27 +343,42 @@ def simulate_forced(
     dt: float,
     n_steps: int,
     save_every: int = 1,
+    checkpoint: int | None = None,
+    throw: bool = False,
 ) -> ForcedMotionResult:
     """Forced-motion run: prescribed section motion ``motion.evaluate(t) -> Kinematics`` (3,) and
-    ``wind`` → forces (D, L, M) per unit length, internal aerodynamic states integrated by RK4."""
+    ``wind`` → forces (D, L, M) per unit length, internal aerodynamic states integrated by RK4
+    (:func:`jaxaero.integrate.rk4_step`), the model's ``update`` once per step.  ``throw=True`` raises on
+    a non-successful status (out of the model's domain, non-finite) instead of returning it.
+    ``checkpoint`` (time steps per ``jax.checkpoint``-ed chunk, a multiple of ``save_every``): gradient
+    memory ∝ n/c + c instead of ∝ n, same numbers (as in :func:`simulate`)."""
     _check_run(n_steps, save_every, dt)
+    checkpoint = _check_checkpoint(checkpoint, save_every)
     wind.check_covers(n_steps * dt)
     t0 = jnp.asarray(0.0)
     model = prepare(model)
 
-    def rhs(t, s):
+    def rhs(t, s, _):
         kin = motion.evaluate(t)
         w = wind.evaluate(t)
-        return model.state_derivative(s, kin, w), (kin, model.forces(s, kin, w))
+        return model.state_derivative(s, t, kin, w), (kin, w, model.forces(s, t, kin, w)), None
 
     s0 = model.init(motion.evaluate(t0), wind.evaluate(t0))
 
     def step(carry, _):
-        s, k = carry
+        s, k, status = carry
         t = k * dt
-        s_n, (kin, F) = _rk4(rhs, t, s, dt)
-        s_n = model.update(s_n, motion.evaluate(t + dt), wind.evaluate(t + dt), dt)
-        return (s_n, k + 1), (t, kin.q, kin.qdot, F)
+        s_n, (kin, w, F), _ = rk4_step(rhs, t, s, dt)
+        s_n = model.update(s_n, t + dt, motion.evaluate(t + dt), wind.evaluate(t + dt))
+        finite = jnp.all(jnp.isfinite(F))
+        for leaf in jax.tree_util.tree_leaves(s_n):
+            finite = finite & jnp.all(jnp.isfinite(leaf))
+        fresh = status == RESULTS.successful
+        status = status_where(fresh & ~model.valid(s, t, kin, w), RESULTS.out_of_range,
+                              status_where(fresh & ~finite, RESULTS.nonfinite, status))
+        return (s_n, k + 1, status), (t, kin.q, kin.qdot, F)
 
-    (sf, _), (t, q, qd, F) = _nested_scan(step, (s0, jnp.asarray(0)), n_steps, save_every)
-    return ForcedMotionResult(t, q, qd, F, sf)
+    (sf, _, status), (t, q, qd, F) = _nested_scan(step, (s0, jnp.asarray(0), RESULTS.successful), n_steps, save_every,
+                                               checkpoint=checkpoint)
+    status = maybe_throw(status, throw, "simulate_forced")
+    return ForcedMotionResult(t, q, qd, F, sf, status)

@@ -26,7 +26,7 @@ import abc
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ._validate import check_damping_ratio, check_finite, check_positive, check_shape, is_concrete
 
@@ -71,11 +71,11 @@ class AbstractStructure(eqx.Module):
     def n_nodes(self) -> int:
         return self.mode_shapes.shape[0]
 
-    def node_displacements(self, eta: Float[Array, " modes"]) -> Float[Array, "nodes 3"]:
+    def node_displacements(self, eta: Float[ArrayLike, " modes"]) -> Float[Array, "nodes 3"]:
         """Section displacements q_n = Φ_n η: (y [m], z [m], θ [rad]) per node."""
         return jnp.einsum("nkm,m->nk", self.mode_shapes, eta)
 
-    def generalised_force(self, section_forces: Float[Array, "nodes 3"]) -> Float[Array, " modes"]:
+    def generalised_force(self, section_forces: Float[ArrayLike, "nodes 3"]) -> Float[Array, " modes"]:
         """Strip integration f = Σ_n w_n Φ_nᵀ F_n of section forces (D, L, M) per unit length."""
         return jnp.einsum("n,nkm,nk->m", self.weights, self.mode_shapes, section_forces)
 
@@ -88,9 +88,9 @@ class AbstractStructure(eqx.Module):
 
     def state_matrix(
         self,
-        aero_stiffness: Float[Array, "modes modes"] | None = None,
-        aero_damping: Float[Array, "modes modes"] | None = None,
-    ) -> Float[Array, "2*modes 2*modes"]:
+        aero_stiffness: Float[ArrayLike, "modes modes"] | None = None,
+        aero_damping: Float[ArrayLike, "modes modes"] | None = None,
+    ) -> Float[Array, "states states"]:
         """First-order system matrix of x = (η, η̇):  ẋ = A x, with generalised aerodynamic
         stiffness/damping (f_aero = K_a η + C_a η̇) moved to the left-hand side."""
         n = self.n_modes

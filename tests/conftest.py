@@ -1,4 +1,64 @@
-"""Test configuration: the library never flips global JAX config; tests run in float64."""
+"""Test configuration: the library never flips global JAX config; tests run in float64.
+
+Strict mode is ON by default for the whole test session:
+
+* ``jax_numpy_rank_promotion="raise"``: no implicit broadcasting of arrays of different rank (Python
+  scalars and 0-d arrays still broadcast); the library broadcasts explicitly (``[..., None]``,
+  ``jnp.broadcast_to``, ``jnp.broadcast_arrays``);
+* jaxtyping's runtime checks of the shape/dtype annotations of ``jaxaero`` and ``identification``
+  (``jaxtyping.install_import_hook`` with ``beartype``; installed here, before the packages are imported).
+
+``JAXAERO_STRICT`` selects the checks: unset, ``1`` or ``all`` = both (the default); ``0`` = none (e.g. to
+time the plain run); a comma-separated subset such as ``rank`` or ``jaxtyping`` = those only.
+
+``jax_numpy_dtype_promotion="strict"`` is NOT part of the default: it fails inside optax, whose Adam bias
+correction (``optax.tree.bias_correction``, ``1 - decay ** count``) combines a Python-float decay with the
+int32 step counter, a promotion strict mode rejects (``TypePromotionError``: ``float`` and ``int32``), so
+every ``identification.fit.minimise`` run with an optax phase fails through no fault of this code.  It can
+still be selected explicitly (``JAXAERO_STRICT=dtype`` or ``rank,jaxtyping,dtype``) to audit the library's own
+promotions.
+"""
+
+import os
+
 import jax
 
 jax.config.update("jax_enable_x64", True)
+
+_STRICT_CHECKS = ("rank", "dtype", "jaxtyping")
+_DEFAULT_CHECKS = ("rank", "jaxtyping")  # dtype: see the module docstring
+
+
+def _strict_checks() -> set[str]:
+    raw = os.environ.get("JAXAERO_STRICT", "1").strip().lower()
+    if raw == "0":
+        return set()
+    if raw in ("", "1", "all"):
+        return set(_DEFAULT_CHECKS)
+    chosen = {c.strip() for c in raw.split(",") if c.strip()}
+    unknown = chosen - set(_STRICT_CHECKS)
+    if unknown:
+        raise ValueError(f"JAXAERO_STRICT={raw!r}: unknown checks {sorted(unknown)}; valid: {_STRICT_CHECKS}")
+    return chosen
+
+
+STRICT = _strict_checks()
+
+if "rank" in STRICT:
+    jax.config.update("jax_numpy_rank_promotion", "raise")
+if "dtype" in STRICT:
+    jax.config.update("jax_numpy_dtype_promotion", "strict")
+if "jaxtyping" in STRICT:
+    import jaxtyping
+
+    jaxtyping.install_import_hook(["jaxaero", "identification"], "beartype.beartype")
+
+
+def pytest_configure(config):
+    if "jaxtyping" in STRICT:
+        # typing.Sequence/typing.Callable hints still work; beartype only announces their future removal
+        config.addinivalue_line("filterwarnings", "ignore::beartype.roar.BeartypeDecorHintPep585DeprecationWarning")
+
+
+def pytest_report_header(config):
+    return f"jaxaero strict checks (JAXAERO_STRICT): {', '.join(sorted(STRICT)) or 'off'}"

@@ -159,7 +159,7 @@ def test_flat_plate_matches_theodorsen_forces():
         C = _scipy_theodorsen(k)
         z0, th0 = 0.1 + 0.02j, 0.03 - 0.01j  # complex amplitudes, e^{i w t}
         zd, thd, zdd, thdd = 1j * w * z0, 1j * w * th0, -(w**2) * z0, -(w**2) * th0
-        h, hd, hdd = -z0, -zd, -zdd
+        hd, hdd = -zd, -zdd  # h = -z (Theodorsen's h is positive downward)
         L_T = np.pi * rho * b**2 * (hdd + U * thd) + 2 * np.pi * rho * U * b * C * (
             hd + U * th0 + b / 2 * thd)
         M_T = np.pi * rho * b**2 * (-U * b / 2 * thd - b**2 / 8 * thdd) + np.pi * rho * U * b**2 * C * (
@@ -404,7 +404,7 @@ def test_static_validation():
     with pytest.raises(ValueError, match=r"\(3, deg \+ 1\); got \(2, 3\)"):
         PolynomialStaticCoefficients(np.zeros((2, 3)))
     with pytest.raises(ValueError, match=r"slopes\[1\] \(C_L\)"):
-        LinearStaticCoefficients(np.zeros(3), [0.0, np.nan, 1.0])
+        LinearStaticCoefficients(np.zeros(3), np.array([0.0, np.nan, 1.0]))
 
 
 def test_polynomial_and_linear():
@@ -416,7 +416,9 @@ def test_polynomial_and_linear():
                                rtol=1e-14)
     der = np.stack([np.polynomial.polynomial.polyval(a, np.polynomial.polynomial.polyder(c)) for c in coef], -1)
     np.testing.assert_allclose(poly.derivative(a), der, rtol=1e-14, atol=1e-15)
-    np.testing.assert_allclose(jax.jit(jax.vmap(jax.jacfwd(lambda x: poly(x))))(jnp.asarray(a)), der, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(
+        jax.jit(jax.vmap(jax.jacfwd(lambda x: poly(x))))(jnp.asarray(a)), der, rtol=1e-13, atol=1e-15
+    )
     assert PolynomialStaticCoefficients(np.ones((3, 1))).derivative(a).shape == (11, 3)
     # theory: IABSE flat plate C_L' = 2 pi, C_M' = pi/2
     fp = LinearStaticCoefficients.flat_plate()

@@ -107,7 +107,8 @@ def test_fd_buffeting_runs_with_two_dof_flat_plate_and_davenport():
     st = section_model(22740.0, 2.47e6, [0.100, 0.278], 0.003, dofs="zt")
     lst = LinearSteady(LinearStaticCoefficients.flat_plate(), B, rho=RHO)
     spec_w = VonKarmanSpectrum((1e-6, 1e-6, 0.05), (1.0, 1.0, 20.0))
-    fd = BuffetingAerodynamics(lst, B, DavenportAdmittance(), FlutterDerivativeSelfExcited(FlatPlateDerivatives(), B, RHO))
+    fd = BuffetingAerodynamics(lst, B, DavenportAdmittance(),
+                               FlutterDerivativeSelfExcited(FlatPlateDerivatives(), B, RHO))
     none = BuffetingAerodynamics(lst, B, DavenportAdmittance(), NoSelfExcited())
     r_fd = buffeting_response(st, fd, 40.0, spec_w, f_max=2.0)
     r_no = buffeting_response(st, none, 40.0, spec_w, f_max=2.0)

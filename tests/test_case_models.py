@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from jaxaero import flutter as fl
+from jaxaero._results import RESULTS
 from jaxaero.cli import main
-from jaxaero.forces.base import Kinematics, SumOfForces, WindSample
+from jaxaero.forces.base import Kinematics, LinearSumOfForces, SumOfForces, WindSample
 from jaxaero.forces.corrected import CorrectedQuasiSteady
 from jaxaero.forces.quasi_steady import LinearSteady, QuasiSteady
 from jaxaero.io import load_case
@@ -49,11 +50,11 @@ def test_frequency_models_run_from_the_case_with_static_and_buffeting_forces(tac
     for name in ("CQS", "MQS", "MBM", "CMBM"):
         model = case.force_model(name, U=U)
         if name == "CQS":
-            assert isinstance(model, CorrectedQuasiSteady) and not model.linear
-        else:
-            assert isinstance(model, SumOfForces) and isinstance(model.models[1], LinearSteady)
+            assert type(model) is CorrectedQuasiSteady  # the nonlinear CQS (LinearCorrectedQuasiSteady is the other)
+        else:  # linear self-excited forces + LST: a linear sum (flutter-ready through state_space)
+            assert isinstance(model, LinearSumOfForces) and isinstance(model.models[1], LinearSteady)
         res = case.run(model=model, U=U, duration=20.0, dt=0.02)
-        assert int(res.status) == 0 and np.all(np.isfinite(np.asarray(res.q)))
+        assert res.status == RESULTS.successful and np.all(np.isfinite(np.asarray(res.q)))
     with pytest.raises(ValueError, match="flutter derivatives"):
         load_case("diana2010-section").force_model("MQS", U=20.0)
     with pytest.raises(ValueError, match="valid: .*CMBM"):
@@ -66,14 +67,16 @@ def test_sum_of_forces_is_the_sum():
     # invariant: forces, state and validity of a SumOfForces are those of its members
     from jaxaero.aero.static import LinearStaticCoefficients
 
-    c = LinearStaticCoefficients([1.0, 0.1, 0.02], [0.0, 3.0, 1.1])
+    c = LinearStaticCoefficients(np.array([1.0, 0.1, 0.02]), np.array([0.0, 3.0, 1.1]))
     a, b = QuasiSteady(c, 12.3, aero_centre=(0, 0.25, 0)), LinearSteady(c, 12.3)
     s = SumOfForces(a, b)
     kin = Kinematics(jnp.array([0.0, 0.1, 0.02]), jnp.array([0.0, 0.3, 0.01]), jnp.zeros(3))
-    w = WindSample(jnp.asarray(20.0), jnp.asarray(1.0), jnp.asarray(0.0), jnp.asarray(-0.5))
+    w = WindSample.frozen(20.0, 1.0, 0.0, -0.5)
+    t = jnp.asarray(0.3)
     st = s.init(kin, w)
-    np.testing.assert_allclose(s.forces(st, kin, w), a.forces(None, kin, w) + b.forces(None, kin, w), rtol=1e-14)
-    assert not s.uses_acceleration and bool(s.valid(st, kin, w))
+    expected = a.forces(None, t, kin, w) + b.forces(None, t, kin, w)
+    np.testing.assert_allclose(s.forces(st, t, kin, w), expected, rtol=1e-14)
+    assert not s.uses_acceleration and bool(s.valid(st, t, kin, w))
     with pytest.raises(ValueError, match="SumOfForces"):
         SumOfForces()
     jax.tree_util.tree_map(np.asarray, s)  # a pytree like any model
@@ -84,4 +87,5 @@ def test_cli_runs_the_frequency_models(capsys):
     assert json.loads(capsys.readouterr().out.splitlines()[-1])["model"] == "CMBM"
     assert main(["buffet", "tacoma-mataich2025", "--model", "MQS", "--speeds", "8", "12", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert [r["U"] for r in out["results"]] == [8.0, 12.0] and all(np.isfinite(r["fd_std"]).all() for r in out["results"])
+    assert [r["U"] for r in out["results"]] == [8.0, 12.0]
+    assert all(np.isfinite(r["fd_std"]).all() for r in out["results"])

@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from jaxaero._results import RESULTS, status_code
 from jaxaero.cli import main
 from jaxaero.io import list_cases, read_result_csv
 
@@ -33,7 +34,7 @@ def test_simulate_json_and_csv(tmp_path, capsys):
     assert rc == 0
     res = json.loads(capsys.readouterr().out)
     assert res["case"] == "iabse-1.1a" and res["model"] == "LQS" and res["U"] == 20.0
-    assert res["status"] == "success" and res["n_steps"] == 400  # 20 s / 0.05 s
+    assert res["status"] == "successful" and res["status_code"] == 0 and res["n_steps"] == 400  # 20 s / 0.05 s
     assert res["csv"] == str(out)
     cols = read_result_csv(out)
     assert list(cols) == ["t", "eta_1", "eta_2", "y", "z", "theta", "D", "L", "M"]
@@ -54,7 +55,7 @@ def test_simulate_human_summary_with_overrides(capsys):
                "--node", "2"])
     assert rc == 0
     out = capsys.readouterr().out
-    assert "status: success" in out and "model QS" in out and "U = 12 m/s" in out and "rms" in out
+    assert "status: successful" in out and "model QS" in out and "U = 12 m/s" in out and "rms" in out
 
 
 def test_bad_case_name_exits_2(capsys):
@@ -81,10 +82,14 @@ def test_runtime_table_range_error_exits_1(tmp_path, capsys):
         'file = "s.csv"\n[wind]\nU = 5.0\n[simulation]\ndt = 0.01\nduration = 0.1\n'
         "initial_eta = [0.0, 0.0349]\n"
     )
-    # the run stops with the per-sample status OUT_OF_RANGE (not an exception) and exit code 1
+    # the run stops with the per-sample status RESULTS.out_of_range (not an exception) and exit code 1
     assert main(["simulate", str(tmp_path / "c.toml")]) == 1
     captured = capsys.readouterr()
-    assert "model input out of range" in captured.out and "run stopped early" in captured.err
+    assert "status: out_of_range (a model input left its domain" in captured.out
+    assert "run stopped early: out_of_range" in captured.err
+    assert main(["simulate", str(tmp_path / "c.toml"), "--json"]) == 1
+    res = json.loads(capsys.readouterr().out)
+    assert res["status"] == "out_of_range" and res["status_code"] == status_code(RESULTS.out_of_range)
 
 
 def test_plot_written(tmp_path, capsys):
@@ -107,3 +112,24 @@ def test_usage_error_exits_2(capsys):
     with pytest.raises(SystemExit) as info:
         main(["simulate"])
     assert info.value.code == 2
+
+
+def test_importing_the_app_layer_leaves_jax_config_alone():
+    # the library (app layer included) never flips global JAX config at import; main() enables x64
+    import subprocess
+
+    code = ("import jax, jaxaero, jaxaero.io, jaxaero.cli, jaxaero.cases, jaxaero.plotting\n"
+            "print(jax.config.jax_enable_x64)\n"
+            "jaxaero.cli.main(['cases'])\n"
+            "print(jax.config.jax_enable_x64)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out[0] == "False" and out[-1] == "True"
+
+
+def test_flutter_model_flag_errors_exit_2(capsys):
+    assert main(["flutter", "--model", "LQS"]) == 2  # pk is the default method for the IABSE case
+    assert "--model LQS: only used by --method state-space" in capsys.readouterr().err
+    assert main(["flutter", "--method", "state-space", "--model", "CQS"]) == 2
+    assert "built for one mean speed" in capsys.readouterr().err
+    assert main(["flutter", "--method", "state-space", "--model", "XYZ"]) == 2
+    assert "model 'XYZ': unknown; valid: ST, LST, QS, LQS, LU" in capsys.readouterr().err

@@ -17,19 +17,21 @@ import pytest
 from scipy import integrate
 
 from jaxaero import flutter as fl
+from jaxaero._results import status_name
 from jaxaero.aero.derivatives import FlatPlateDerivatives
 from jaxaero.aero.static import LinearStaticCoefficients, TabulatedStaticCoefficients
+from jaxaero.flutter import complex_mode_by_mode
 from jaxaero.forces.base import Kinematics, WindSample, linearise
 from jaxaero.forces.corrected import (
     CorrectedQuasiSteady,
     CorrectedStaticCoefficients,
+    LinearCorrectedQuasiSteady,
     corrected_quasi_steady,
 )
-from jaxaero.forces.hybrid import WindWithRate, corrected_lf_model
+from jaxaero.forces.hybrid import corrected_lf_model
 from jaxaero.forces.quasi_steady import LinearQuasiSteady, QuasiSteady
-from jaxaero.forces.unsteady import complex_mode_by_mode
 from jaxaero.motion import HarmonicMotion
-from jaxaero.simulate import OUT_OF_RANGE, SUCCESS, simulate, simulate_forced
+from jaxaero.simulate import simulate, simulate_forced
 from jaxaero.structure import section_model, span_model
 from jaxaero.wind.deterministic import HarmonicWind, SteadyWind
 
@@ -43,10 +45,10 @@ TABLE = TabulatedStaticCoefficients(
 
 def _random_kinematics(key, n=16):
     k1, k2, k3 = jax.random.split(key, 3)
-    q = jax.random.normal(k1, (n, 3)) * jnp.array([0.1, 0.2, 0.02])
-    qd = jax.random.normal(k2, (n, 3)) * jnp.array([0.1, 0.3, 0.02])
-    uvw = jax.random.normal(k3, (n, 3)) * jnp.array([2.0, 1.0, 1.0])
-    return Kinematics(q, qd, jnp.zeros((n, 3))), WindSample(jnp.full(n, 30.0), uvw[:, 0], uvw[:, 1], uvw[:, 2])
+    q = jax.random.normal(k1, (n, 3)) * jnp.array([[0.1, 0.2, 0.02]])
+    qd = jax.random.normal(k2, (n, 3)) * jnp.array([[0.1, 0.3, 0.02]])
+    uvw = jax.random.normal(k3, (n, 3)) * jnp.array([[2.0, 1.0, 1.0]])
+    return Kinematics(q, qd, jnp.zeros((n, 3))), WindSample.frozen(jnp.full(n, 30.0), uvw[:, 0], uvw[:, 1], uvw[:, 2])
 
 
 # --------------------------------------------------------------------------------------------------
@@ -82,11 +84,11 @@ def test_correction_grid_is_not_extrapolated():
         CorrectedStaticCoefficients(TABLE, 0.2, np.ones((3, 3)), grid)
     with pytest.raises(ValueError, match="k_star"):
         CorrectedStaticCoefficients(TABLE, 0.0, np.ones(2))
-    # inside a simulation the flag becomes the per-sample status OUT_OF_RANGE (no NaN, no exception)
+    # inside a simulation the flag becomes the per-sample status out_of_range (no NaN, no exception)
     st = section_model(28710.0, 2.992e6, (0.444, 0.913), 0.01, dofs="zt")
     cqs = CorrectedQuasiSteady(cc, B, RHO, aero_centre=(0.0, 0.25, 0.0))
     res = simulate(st, cqs, SteadyWind(20.0), dt=0.02, n_steps=50, eta0=jnp.array([0.0, 0.12]))
-    assert int(res.status) == OUT_OF_RANGE
+    assert status_name(res.status) == "out_of_range"
 
 
 # --------------------------------------------------------------------------------------------------
@@ -98,10 +100,11 @@ def test_unit_correction_gives_quasi_steady_back():
     # definition: K* = 1, n = 0 → C* = C and the CQS is the QS model (same aerodynamic centres)
     kin, wind = _random_kinematics(jax.random.PRNGKey(0))
     m = (0.1, 0.25, 0.3)
-    cqs = CorrectedQuasiSteady(CorrectedStaticCoefficients(TABLE, 0.02, jnp.ones(3)), B, RHO, alpha0=0.02, aero_centre=m)
+    cqs = CorrectedQuasiSteady(CorrectedStaticCoefficients(TABLE, 0.02, jnp.ones(3)), B, RHO, alpha0=0.02,
+                               aero_centre=m)
     qs = QuasiSteady(TABLE, B, RHO, alpha0=0.02, aero_centre=m)
-    F1 = cqs.forces(cqs.init(kin, wind), kin, wind)
-    assert np.allclose(F1, qs.forces(None, kin, wind), rtol=1e-12, atol=1e-9)
+    F1 = cqs.forces(cqs.init(kin, wind), 0.0, kin, wind)
+    assert np.allclose(F1, qs.forces(None, 0.0, kin, wind), rtol=1e-12, atol=1e-9)
 
 
 def test_linearised_cqs_is_the_tangent_of_the_nonlinear_cqs():
@@ -129,40 +132,41 @@ def test_linearised_cqs_is_the_tangent_of_the_nonlinear_cqs():
 
 
 @pytest.mark.parametrize("n_lag", [-0.4, 0.25])
-def test_phase_lag_filter_has_the_first_order_transfer(n_lag):
-    # exact transfer of the filter realisation (module docstring): lift ∝ effective gust with
-    # H(iω) = 1/(1 + iω|n|) (n < 0) or 2 − 1/(1 + iωn) (n > 0); its phase ≈ ωn to first order (eq. 20)
+def test_phase_lag_has_the_exact_first_order_transfer(n_lag):
+    # K17 eq. 20 with the exact gust rate every wind sample carries: the effective gust w + n ẇ has the
+    # transfer H(iω) = 1 + iωn exactly (phase atan(ωn) ≈ ωn); the lift of the linearised CQS is
+    # q (C_L' + C_D) H w / U.  (Before protocol v2 the rate was unknown and a first-order filter
+    # realised the lag only approximately, 1/(1 + iω|n|); the exact transfer is the definition.)
     f, W = 0.08, 0.5
     om = 2 * np.pi * f
     coeffs = LinearStaticCoefficients([0.0, 0.0, 0.0], [0.0, 2 * np.pi, 0.0])
-    cqs = CorrectedQuasiSteady(coeffs, B, RHO, phase_lag=(0.0, n_lag, 0.0), linear=True)
+    cqs = LinearCorrectedQuasiSteady(coeffs, B, RHO, phase_lag=(0.0, n_lag, 0.0))
     wind = HarmonicWind(20.0, [f], u_amplitude=[0.0], w_amplitude=[W])
-    dt, n = 0.01, 40000
+    dt, n = 0.01, 2500  # two whole periods (12.5 s each): the Fourier projection below is exact
     res = simulate_forced(cqs, HarmonicMotion(f, (0.0, 0.0, 0.0)), wind, dt=dt, n_steps=n)
     t = np.asarray(res.t)
     L = np.asarray(res.forces)[..., 1].reshape(-1)
-    keep = t > 200.0  # after the filter transient (τ ≤ 0.4 s)
-    tk = t[keep]
-    c = 2 * np.trapezoid(L[keep] * np.exp(-1j * om * tk), tk) / (tk[-1] - tk[0])  # complex amplitude
-    # lift = q (C_L' + C_D) w_eff / U: w_eff amplitude = H W, with the wind's sin(ωt) convention
-    gain = 0.5 * RHO * 20.0**2 * B * 2 * np.pi / 20.0 * W
-    tau = abs(n_lag)
-    H = 1 / (1 + 1j * om * tau) if n_lag < 0 else 2 - 1 / (1 + 1j * om * tau)
-    ref = gain * H  # the wind's cos(ωt) convention: complex amplitude W
-    assert abs(c - ref) / abs(ref) < 2e-3
-    assert np.angle(H) == pytest.approx(om * n_lag, abs=0.02 * abs(om * n_lag) + (om * tau) ** 3)
+    c = 2 * np.mean(L * np.exp(-1j * om * t))  # complex amplitude (rectangle rule, whole periods)
+    gain = 0.5 * RHO * 20.0**2 * B * 2 * np.pi / 20.0 * W  # the wind's cos(ωt) convention: amplitude W
+    H = 1 + 1j * om * n_lag
+    assert abs(c - gain * H) / abs(gain * H) < 1e-10
+    assert np.angle(H) == pytest.approx(om * n_lag, abs=(om * abs(n_lag)) ** 3)
+    # the realisation carries the lag as the ẇ column of buffeting_rate: q (C_L' + C_D) n / U
+    ss = cqs.state_space(20.0)
+    assert float(ss.buffeting_rate[1, 2]) == pytest.approx(gain / W * n_lag, rel=1e-12)
 
 
 def test_phase_lag_uses_the_exact_gust_rate_when_the_wind_has_it():
-    # definition (K17 eq. 20): W_rj = w + n_j ẇ when the sample carries ẇ
+    # definition (K17 eq. 20): W_rj = w + n_j ẇ with the sample's ẇ
     kin, wind = _random_kinematics(jax.random.PRNGKey(1))
     n = jnp.array([0.1, -0.3, 0.2])
     wdot = jnp.linspace(-1.0, 1.0, wind.w.shape[0])
     cqs = CorrectedQuasiSteady(CorrectedStaticCoefficients(TABLE, 0.0, jnp.array([1.0, 0.9, 1.2])), B, RHO, phase_lag=n)
-    got = cqs.forces(cqs.init(kin, wind), kin, WindWithRate(wind.U, wind.u, wind.v, wind.w, wdot))
+    z = jnp.zeros_like(wdot)
+    got = cqs.forces(cqs.init(kin, wind), 0.0, kin, WindSample(wind.U, wind.u, wind.v, wind.w, z, z, wdot))
     for j in range(3):
-        shifted = WindSample(wind.U, wind.u, wind.v, wind.w + n[j] * wdot)
-        ref = cqs.forces(cqs.init(kin, shifted), kin, shifted)
+        shifted = WindSample.frozen(wind.U, wind.u, wind.v, wind.w + n[j] * wdot)
+        ref = cqs.forces(cqs.init(kin, shifted), 0.0, kin, shifted)
         assert np.allclose(got[:, j], ref[:, j], rtol=1e-12, atol=1e-9)
 
 
@@ -188,7 +192,7 @@ def _k17_system():
 
 
 def _eig(st, model, U):
-    w = np.linalg.eigvals(np.asarray(fl.RationalSystem(st, model.rfa(), B, RHO).state_matrix(U)))
+    w = np.linalg.eigvals(np.asarray(fl.LinearModelSystem(st, model).state_matrix(U)))
     return np.sort_complex(w[w.imag > 0])
 
 
@@ -218,7 +222,7 @@ def test_cmbm_flutters_at_the_tabulated_fd_flutter_speed_and_grows_as_its_eigenv
     lam = _eig(st, model, U)
     res = simulate(st, model, SteadyWind(U), dt=0.01, n_steps=3000, eta0=jnp.array([0.0, 1e-4]),
                    divergence_limit=(1e3, 1e3))
-    assert int(res.status) == SUCCESS
+    assert status_name(res.status) == "successful"
     th = np.asarray(res.q)[:, 0, 2]
     t = np.asarray(res.t)
     late = t > 15.0  # the decaying heave-like mode has died out

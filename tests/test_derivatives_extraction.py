@@ -37,7 +37,7 @@ class MemorylessFD(AbstractForceModel):
     D: jnp.ndarray
     K0: jnp.ndarray  # an array leaf (not static), so runs at different K0 share one compilation
 
-    def forces(self, state, kin, wind):
+    def forces(self, state, t, kin, wind):
         scale = jnp.array([B, B, 1.0])
         qh, qdh = kin.q / scale, kin.qdot / scale
         Fh = self.K0**2 * self.S @ qh + self.K0 * self.D @ qdh * (B / wind.U)
@@ -50,14 +50,14 @@ class RFAForces(AbstractForceModel):
 
     rfa: RationalFunctionApproximation
 
-    def init(self, kin, wind):
+    def init(self, kin0, wind0):
         return jnp.zeros((self.rfa.n_lags, 3))
 
-    def state_derivative(self, x, kin, wind):
+    def state_derivative(self, x, t, kin, wind):
         qd = kin.qdot / jnp.array([B, B, 1.0])
         return qd[None, :] - (wind.U / B) * self.rfa.d[:, None] * x
 
-    def forces(self, x, kin, wind):
+    def forces(self, x, t, kin, wind):
         scale = jnp.array([B, B, 1.0])
         A = self.rfa.A
         Fh = A[0] @ (kin.q / scale) + (B / wind.U) * A[1] @ (kin.qdot / scale)
@@ -107,7 +107,7 @@ def test_roundtrip_rfa_multifrequency():
     # An RFA with random coefficients (all 18 FDs non-zero) and lag states integrated by the simulator;
     # three multi-frequency, multi-DOF records.  Reference: rfa.flutter_derivatives(K) (Q(iK) = K²(S+iD)).
     rng = np.random.default_rng(0)
-    rfa = RationalFunctionApproximation(rng.normal(size=(5, 3, 3)), [0.3, 1.0])
+    rfa = RationalFunctionApproximation(rng.normal(size=(5, 3, 3)), np.array([0.3, 1.0]))
     model = RFAForces(rfa)
     freqs = np.array([0.5, 1.0, 1.7])
     recs = []

@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from jaxaero._results import RESULTS, status_name
 from jaxaero.aero.static import LinearStaticCoefficients
 from jaxaero.buffeting import BuffetingAerodynamics, buffeting_response
-from jaxaero.ensemble import DIVERGED, SUCCESS, member_statistics, run_ensemble, streaming_statistics
+from jaxaero.ensemble import member_statistics, run_ensemble, streaming_statistics
 from jaxaero.forces.quasi_steady import LinearQuasiSteady
 from jaxaero.simulate import simulate
 from jaxaero.structure import section_model
@@ -55,7 +56,7 @@ def test_streaming_statistics_equal_stored_trajectory_and_scipy_welch():
     np.testing.assert_allclose(np.asarray(st.eta_std), np.asarray(ref.eta)[disc:].std(axis=0), rtol=1e-9)
     f, P = scipy.signal.welch(q, fs=1 / dt, nperseg=nper, axis=0)
     np.testing.assert_allclose(np.asarray(st.q_psd)[0], P.T, rtol=1e-8, atol=1e-12 * P.max())
-    assert int(st.status) == SUCCESS and int(st.count) == n - disc
+    assert status_name(st.status) == "successful" and int(st.count) == n - disc
 
 
 def test_ensemble_rms_equals_frequency_domain_rms_section():
@@ -71,7 +72,7 @@ def test_ensemble_rms_equals_frequency_domain_rms_section():
     err = np.abs(sigma[0, 0] - np.asarray(fd.node_std)[0])
     assert np.all(err <= half[0, 0]), (sigma, np.asarray(fd.node_std), half)
     assert np.all(half[0, 0] / sigma[0, 0] < 0.05)  # the interval is informative (< 5 %)
-    assert res.status_counts()[0]["success"] == 64
+    assert res.status_counts()[0]["successful"] == 64
 
 
 def test_gradient_of_ensemble_rms_matches_finite_differences_crn():
@@ -100,15 +101,19 @@ def test_per_member_status_and_chunking():
     gen = _gen(30.0, 0.05)
     kw = dict(seed=0, discard_steps=0, nperseg=128, chunk_size=4, devices=None)
     res = run_ensemble(STRUCT, MODEL, gen, [40.0, 500.0], 3, **kw)  # 6 members: chunks of 4 and 2 (+2 pad)
-    st = np.asarray(res.stats.status)
-    assert (st[0] == SUCCESS).all() and (st[1] == DIVERGED).all()
+    st = res.status_names()
+    assert (st[0] == "successful").all() and (st[1] == "diverged").all()
+    assert res.ok.tolist() == [[True] * 3, [False] * 3]
+    assert np.asarray(res.stats.status == RESULTS.diverged)[1].all()
     assert np.isfinite(np.asarray(res.stats.q_std)).all()
     alone = run_ensemble(STRUCT, MODEL, gen, [40.0], 3, **kw)  # 3 members: one chunk (+1 pad)
     np.testing.assert_allclose(np.asarray(res.stats.q_std)[0], np.asarray(alone.stats.q_std)[0], rtol=1e-12)
     assert np.asarray(alone.stats.q_std).shape == (1, 3, 1, 3)
     sigma, _ = res.q_std()
     assert np.isnan(sigma[1]).all() and np.isfinite(sigma[0]).all()
-    assert res.status_counts()[1]["diverged (limit exceeded)"] == 3
+    assert res.status_counts()[1] == {"successful": 0, "diverged": 3, "nonfinite": 0, "out_of_range": 0}
+    with pytest.raises(ValueError, match="not every member succeeded"):
+        run_ensemble(STRUCT, MODEL, gen, [40.0, 500.0], 3, throw=True, **kw)
 
 
 def test_ensemble_bad_input():
@@ -183,4 +188,4 @@ def test_ensemble_rms_equals_frequency_domain_rms_span_model():
         err = np.abs(sigma[0, node] - fd_std[node])
         assert np.all(err <= half[0, node]), (node, sigma[0, node], fd_std[node], half[0, node])
         assert np.all(half[0, node] / sigma[0, node] < 0.08)
-    assert res.status_counts()[0]["success"] == 32
+    assert res.status_counts()[0]["successful"] == 32

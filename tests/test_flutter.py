@@ -15,6 +15,7 @@ import pytest
 import scipy.linalg
 
 from jaxaero import flutter as fl
+from jaxaero._results import RESULTS, status_name
 from jaxaero.aero.derivatives import (
     AbstractFlutterDerivatives,
     FlatPlateDerivatives,
@@ -152,7 +153,7 @@ def test_eigen_sweep_matches_scipy_and_tracks_continuously():
 def test_iabse_state_space_rfa_within_one_percent():
     # REFERENCE_CASES: IABSE 1.1a U_cr = 77.45 m/s (participants within ~1 %).
     r = fl.flutter_speed(fl.RationalSystem(iabse_structure(), flat_plate_jones(), B, RHO), U_MAX)
-    assert int(r.status) == fl.FLUTTER
+    assert r.status == RESULTS.successful
     assert abs(float(r.U_cr) / U_REF - 1) < 0.01  # Jones: 76.68 m/s, −0.996 %
     # a two-lag least-squares fit of Theodorsen's C(k) (poles 0.03, 0.25 in k) is closer: −0.3 %
     r2 = fl.flutter_speed(fl.RationalSystem(iabse_structure(), flat_plate_rational(*fit_theodorsen_lags((0.03, 0.25))),
@@ -181,7 +182,7 @@ def test_lqs_state_space_and_case_note():
     qs = fl.QuasiSteadySystem(st, lqs_model())
     r = fl.flutter_speed(qs, 60.0)
     # independent: the iabse-1.1a case file records LQS coupled flutter "near 24.1 m/s"
-    assert int(r.status) == fl.FLUTTER and float(r.U_cr) == pytest.approx(24.1, abs=0.1)
+    assert r.status == RESULTS.successful and float(r.U_cr) == pytest.approx(24.1, abs=0.1)
     # invariant: frequency-independent FDs equivalent to LQS give the same determinant (no sweep needed)
     dq = fl.DerivativeSystem(st, QSDerivatives(2 * math.pi, math.pi / 2, 0.25, 0.0), B, RHO)
     E = np.asarray(call(dq.impedance, r.U_cr, r.omega_cr))
@@ -214,7 +215,7 @@ def test_eigen_damping_equals_simulator_growth():
 
 def test_iabse_fd_route_within_one_percent(tab_result):
     r = tab_result
-    assert int(r.status) == fl.FLUTTER
+    assert r.status == RESULTS.successful
     assert abs(float(r.U_cr) / U_REF - 1) < 0.01  # REFERENCE_CASES
     # root check (invariant): E(U_cr, ω_cr) v = 0 for the flutter mode; with the analytic Theodorsen FDs
     # (instead of the spline table) the same point is a root to the table's interpolation accuracy
@@ -287,10 +288,10 @@ def test_grad_and_vmap_fd_route(tab_system):
         return r.U_cr, r.status
 
     (out, status), g = eqx.filter_vmap(eqx.filter_value_and_grad(value, has_aux=True))(batch)
-    out, st = np.asarray(out), np.asarray(status)
-    assert st[3] == fl.NONFINITE and np.isnan(out[3])  # the NaN table breaks only its own design
+    out, st = np.asarray(out), status_name(status)
+    assert st[3] == "nonfinite" and np.isnan(out[3])  # the NaN table breaks only its own design
     for i in (0, 1, 2, 4):
-        assert st[i] == fl.FLUTTER
+        assert st[i] == "successful"
         assert out[i] == pytest.approx(float(f(designs[i])), rel=1e-10)  # vmap equals a loop
     g0 = jax.tree_util.tree_map(lambda x: x[0], g)
     kc = int(np.argmin(np.abs(KTAB - 0.49)))  # K_cr ≈ 0.49
@@ -328,7 +329,7 @@ def test_grad_state_space_static_slopes():
 
 def test_no_flutter_below_u_max(tab_system):
     r = fl.flutter_speed(tab_system, 60.0)  # U_cr ≈ 77 m/s and U_d ≈ 90 m/s are above 60 m/s
-    assert int(r.status) == fl.NO_INSTABILITY and np.isnan(float(r.U_cr)) and np.isnan(float(r.U_divergence))
+    assert r.status == RESULTS.no_instability and np.isnan(float(r.U_cr)) and np.isnan(float(r.U_divergence))
 
 
 def test_static_divergence_reported():
@@ -337,7 +338,7 @@ def test_static_divergence_reported():
     qs = fl.QuasiSteadySystem(st, lqs_model(aero_centre=(0.0, 0.0, 0.0)))
     r = fl.flutter_speed(qs, U_MAX)
     Ud = math.sqrt(2 * I * (2 * math.pi * FT) ** 2 / (RHO * B**2 * math.pi / 2))
-    assert int(r.status) == fl.DIVERGENCE
+    assert r.status == RESULTS.static_divergence
     assert float(r.U_divergence) == pytest.approx(Ud, rel=1e-8)
     assert np.isnan(float(r.U_cr))
 
@@ -357,7 +358,7 @@ def test_torsional_single_mode_flutter():
     U_th = B * 2 * math.pi * FT / (0.3 / (0.15 + a2))
     r2 = fl.flutter_speed(fl.DerivativeSystem(iabse_structure(), _bluff_table(), B, RHO), U_MAX)
     # only A2* is non-zero, so the heave mode carries no aerodynamic force: the single-DOF theory applies
-    assert int(r2.status) == fl.FLUTTER and float(r2.U_cr) == pytest.approx(U_th, rel=1e-5)
+    assert r2.status == RESULTS.successful and float(r2.U_cr) == pytest.approx(U_th, rel=1e-5)
     assert float(fl.torsional_participation(iabse_structure(), r2)) > 0.999
     assert float(fl.torsional_participation(iabse_structure(), fl.flutter_speed(
         fl.DerivativeSystem(iabse_structure(), flat_table(), B, RHO), U_MAX))) < 0.99  # coupled flutter
@@ -382,7 +383,7 @@ def test_k_outside_table_policy():
     Kt = np.geomspace(0.8, 12.0, KTAB.size)
     ds = fl.DerivativeSystem(iabse_structure(), TabulatedFlutterDerivatives(Kt, FlatPlateDerivatives()(Kt)), B, RHO)
     r = fl.flutter_speed(ds, U_MAX)
-    assert int(r.status) in (fl.K_OUT_OF_RANGE, fl.NO_INSTABILITY, fl.DIVERGENCE)
+    assert status_name(r.status) in ("k_out_of_range", "no_instability", "static_divergence")
     assert not bool(r.ok) or float(r.K_cr) < 0.8
     with pytest.raises(ValueError, match="outside the tabulated range"):
         ds.derivatives(0.5)  # direct evaluation keeps the table's own "error" policy
@@ -403,8 +404,8 @@ def test_singular_mass_matrix_and_mass_offset_in_one_batch(tab_result):
         return fl.flutter_speed(fl.DerivativeSystem(st, flat_table(), B, RHO), U_MAX)
 
     out = jax.vmap(design)(jnp.array([0.0, 1.5, 0.0]), jnp.array([1.0, 1.0, 0.0]))  # design 2: singular M
-    st = np.asarray(out.status)
-    assert st[0] == fl.FLUTTER and st[1] == fl.FLUTTER and st[2] == fl.NONFINITE
+    st = status_name(out.status)
+    assert st[0] == "successful" and st[1] == "successful" and st[2] == "nonfinite"
     assert np.isnan(float(out.U_cr[2]))
     # invariant: e = 0 is the uncoupled section
     assert float(out.U_cr[0]) == pytest.approx(float(tab_result.U_cr), rel=1e-9)
@@ -424,8 +425,8 @@ def test_reference_axis_shift_invariance():
     a = 3.1
     d1 = fl.DerivativeSystem(fl.shift_structure(ts, a), fl.ShiftedFlutterDerivatives(flat_table(), a / B), B, RHO)
     for U, om in [(20.0, 0.7), (70.0, 1.2), (110.0, 1.5)]:
-        np.testing.assert_allclose(np.asarray(call(d1.impedance, U, om)), np.asarray(call(d0.impedance, U, om)), rtol=1e-12,
-                                   atol=1e-14)
+        np.testing.assert_allclose(np.asarray(call(d1.impedance, U, om)), np.asarray(call(d0.impedance, U, om)),
+                                   rtol=1e-12, atol=1e-14)
     # theory: shifting the plate's FDs to the quarter chord upstream (ē = −1/4) gives a zero
     # quasi-steady moment slope: K²A3* → C_M' − C_L'/4 = 0; the lift rows are unchanged
     sh = fl.ShiftedFlutterDerivatives(FlatPlateDerivatives(), -0.25)
@@ -449,7 +450,7 @@ def test_cli_json(capsys):
     import argparse
     import json
 
-    from jaxaero import flutter_cli
+    from jaxaero.cli import flutter as flutter_cli
 
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers(dest="cmd")
@@ -459,8 +460,147 @@ def test_cli_json(capsys):
     out = json.loads(capsys.readouterr().out)
     for key in ("U_cr", "f_cr", "K_cr", "status", "method", "sensitivities"):
         assert key in out
-    assert out["status"] == "flutter" and abs(out["U_cr"] / U_REF - 1) < 0.01  # REFERENCE_CASES
+    assert out["status"] == "successful" and abs(out["U_cr"] / U_REF - 1) < 0.01  # REFERENCE_CASES
     args = parser.parse_args(["flutter", "--json", "--method", "rfa", "--u-max", "50"])
     assert flutter_cli.run(args) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["U_cr"] is None and out["status"] == fl.STATUS_MESSAGES[fl.NO_INSTABILITY]
+    assert out["U_cr"] is None and out["status"] == "no_instability"
+
+
+# ------------------------------------------------------- second derivatives (optimistix ImplicitAdjoint)
+
+
+def _scaled_system(base, p, chord_of=lambda s: s):
+    """``base`` with f_z, f_θ, ζ_θ, the torsional modal mass, B and ρ multiplied by p (6,) (p = 1: base).
+    ``chord_of`` locates the object carrying B and ρ (the system, or its force model)."""
+    st = base.structure
+    s = eqx.tree_at(lambda s: s.structure.frequency_hz, base, st.frequency_hz * p[:2])
+    s = eqx.tree_at(lambda s: s.structure.damping_ratio, s, st.damping_ratio.at[1].multiply(p[2]))
+    s = eqx.tree_at(lambda s: s.structure.modal_mass, s, st.modal_mass.at[1].multiply(p[3]))
+    s = eqx.tree_at(lambda s: chord_of(s).B, s, chord_of(base).B * p[4])
+    return eqx.tree_at(lambda s: chord_of(s).rho, s, chord_of(base).rho * p[5])
+
+
+def _check_hvp(ucr, n_dirs=2):
+    """H·t (forward-over-reverse through the implicit adjoint) equals central finite differences of the
+    exact gradient (independent), relative 1e-6, for random directions t; and dU_cr/dp is not trivial."""
+    p0 = jnp.ones(6)
+    grad = jax.jit(jax.grad(ucr))
+    hvp = jax.jit(lambda p, t: jax.jvp(jax.grad(ucr), (p,), (t,))[1])
+    g0 = np.asarray(grad(p0))
+    assert np.all(np.isfinite(g0)) and np.abs(g0).min() > 0
+    rng = np.random.default_rng(12)
+    # relative parameter step: the difference to the exact H·t falls as h² (measured: 1.9e-5, 1.9e-7, 1.9e-9
+    # at h = 1e-3, 1e-4, 1e-5 for the FD route), i.e. it is the finite-difference truncation only
+    h = 2e-5
+    for _ in range(n_dirs):
+        t = jnp.asarray(rng.normal(size=6))
+        exact = np.asarray(hvp(p0, t))
+        fd = (np.asarray(grad(p0 + h * t)) - np.asarray(grad(p0 - h * t))) / (2 * h)
+        assert np.linalg.norm(exact - fd) < 1e-6 * np.linalg.norm(exact), (exact, fd)
+
+
+def test_hessian_vector_product_of_ucr_fd_route(tab_system):
+    _check_hvp(lambda p: fl.flutter_speed(_scaled_system(tab_system, p), U_MAX).U_cr)
+
+
+def test_hessian_vector_product_of_ucr_state_space_route():
+    from jaxaero.forces.unsteady import LinearUnsteady
+
+    base = fl.LinearModelSystem(iabse_structure(), LinearUnsteady(flat_plate_jones(), B, RHO))
+    _check_hvp(lambda p: fl.flutter_speed(_scaled_system(base, p, lambda s: s.model), U_MAX).U_cr)
+
+
+def test_divergence_speed_and_its_derivatives_are_exact():
+    # theory: torsion-only LQS section, U_d = sqrt(2 k_θ / (ρ B² C_M')), so dU_d/dρ = −U_d/(2ρ) and
+    # d²U_d/dρ² = 3 U_d/(4ρ²): the state-space root (det A(U) = 0, Newton) and its implicit first and
+    # second derivatives, and the closed form of the FD route, against these formulas
+    st = section_model(M, I, FT, ZETA, dofs="t")
+    Ud = math.sqrt(2 * I * (2 * math.pi * FT) ** 2 / (RHO * B**2 * math.pi / 2))
+    qs = fl.QuasiSteadySystem(st, lqs_model(aero_centre=(0.0, 0.0, 0.0)))
+    r = fl.divergence_speed(qs, U_MAX)
+    assert r.status == RESULTS.successful and float(r.U_divergence) == pytest.approx(Ud, rel=1e-10)
+
+    def ud(rho):
+        return fl.divergence_speed(eqx.tree_at(lambda s: s.model.rho, qs, rho), U_MAX).U_divergence
+
+    assert float(jax.grad(ud)(RHO)) == pytest.approx(-Ud / (2 * RHO), rel=1e-8)
+    assert float(jax.grad(jax.grad(ud))(RHO)) == pytest.approx(3 * Ud / (4 * RHO**2), rel=1e-8)
+    dq = fl.DerivativeSystem(st, QSDerivatives(2 * math.pi, math.pi / 2, 0.25, 0.0), B, RHO)
+    assert float(fl.divergence_speed(dq, U_MAX).U_divergence) == pytest.approx(Ud, rel=1e-6)  # K0 = 1e-4 read
+    none = fl.divergence_speed(qs, 0.5 * Ud)
+    assert none.status == RESULTS.no_instability and np.isnan(float(none.U_divergence))
+    with pytest.raises(Exception, match="no flutter|divergence"):
+        fl.divergence_speed(qs, 0.5 * Ud, throw=True)
+
+
+# ------------------------------------------------------------------ one state-space system, any model
+
+
+def test_linear_model_system_equals_rational_and_quasi_steady_systems():
+    # invariant: the state space assembled from a linear model's realisation (state_space(U)) is the
+    # RationalSystem (Roger RFA, here R.T. Jones) and the QuasiSteadySystem (LQS, N = 0) of the same
+    # aerodynamics: same matrices, same U_cr to 1e-10
+    from jaxaero.forces.unsteady import LinearUnsteady
+
+    st = iabse_structure()
+    pairs = [
+        (fl.LinearModelSystem(st, LinearUnsteady(flat_plate_jones(), B, RHO)),
+         fl.RationalSystem(st, flat_plate_jones(), B, RHO), U_MAX),
+        (fl.LinearModelSystem(st, lqs_model()), fl.QuasiSteadySystem(st, lqs_model()), 60.0),
+    ]
+    for lin, ref, umax in pairs:
+        assert lin.n_states == ref.n_states
+        for U in (10.0, 50.0):
+            A, Ar = np.asarray(call(lin.state_matrix, U)), np.asarray(call(ref.state_matrix, U))
+            np.testing.assert_allclose(A, Ar, rtol=1e-12, atol=1e-12 * np.abs(Ar).max())
+        a, b = fl.flutter_speed(lin, umax), fl.flutter_speed(ref, umax)
+        assert a.status == RESULTS.successful
+        assert float(a.U_cr) == pytest.approx(float(b.U_cr), rel=1e-10)
+        assert float(a.omega_cr) == pytest.approx(float(b.omega_cr), rel=1e-10)
+    # the memoryless linearisation refuses a model with lag states (typed: its realisation has N = 2)
+    with pytest.raises(ValueError, match="lag states"):
+        fl.QuasiSteadySystem(st, LinearUnsteady(flat_plate_jones(), B, RHO))
+    with pytest.raises(ValueError, match="AbstractLinearForceModel"):
+        fl.LinearModelSystem(st, _NotAForceModel())
+
+
+class _NotAForceModel(AbstractFlutterDerivatives):
+    """Not a force model at all (a stand-in for 'no state_space capability')."""
+
+    def __call__(self, K):
+        return jnp.zeros(jnp.shape(K) + (3, 6))
+
+
+def test_linear_model_system_vmaps_over_designs():
+    # vmap over torsional frequencies equals a loop (state-space route through state_space(U))
+    from jaxaero.forces.unsteady import LinearUnsteady
+
+    base = fl.LinearModelSystem(iabse_structure(), LinearUnsteady(flat_plate_jones(), B, RHO))
+
+    def design(ft):
+        return fl.flutter_speed(eqx.tree_at(lambda s: s.structure.frequency_hz, base, jnp.stack([jnp.asarray(FZ), ft])),
+                                U_MAX)
+
+    fts = jnp.array([0.25, FT, 0.32])
+    out = jax.vmap(design)(fts)
+    assert list(status_name(out.status)) == ["successful"] * 3
+    for i, ft in enumerate(fts):
+        assert float(out.U_cr[i]) == pytest.approx(float(design(ft).U_cr), rel=1e-10)
+    assert np.all(np.diff(np.asarray(out.U_cr)) > 0)  # theory: wider frequency separation, higher U_cr
+
+
+# ----------------------------------------------------------------------------- root-finder failures
+
+
+def test_non_convergence_is_a_status_not_an_exception(tab_system):
+    # one Newton step from the sweep's interpolated seed cannot meet |Δy| ≤ 1e-11 (invariant of Newton
+    # from an O(1e-3) seed error): status not_converged, NaN U_cr, inside jit and vmap; throw=True raises
+    r = fl.flutter_speed(tab_system, U_MAX, max_steps=1)
+    assert r.status == RESULTS.not_converged and np.isnan(float(r.U_cr)) and not bool(r.ok)
+    assert r.message() == RESULTS[RESULTS.not_converged]
+    batch = jax.vmap(lambda n: fl.flutter_speed(tab_system, U_MAX * n, max_steps=1).status)(jnp.array([1.0, 0.5]))
+    assert list(status_name(batch)) == ["not_converged", "no_instability"]
+    with pytest.raises(Exception, match="did not converge"):
+        fl.flutter_speed(tab_system, U_MAX, max_steps=1, throw=True)
+    assert fl.flutter_speed(tab_system, U_MAX, throw=True).status == RESULTS.successful

@@ -12,7 +12,8 @@ from jaxaero.aero.rational import flat_plate_jones
 from jaxaero.aero.static import PolynomialStaticCoefficients
 from jaxaero.forces.band_superposition import RheologicalSelfExcited, RheologicalTransfer
 from jaxaero.forces.base import Kinematics, WindSample
-from jaxaero.forces.hybrid import BandSuperposition, CorrectedQuasiSteadyLF
+from jaxaero.forces.corrected import CorrectedQuasiSteady
+from jaxaero.forces.hybrid import BandSuperposition, HybridNonlinear
 from jaxaero.forces.unsteady import LinearUnsteady
 from jaxaero.motion import HarmonicMotion
 from jaxaero.simulate import simulate, simulate_forced
@@ -51,7 +52,7 @@ def _lf_record(duration, w_fn):
 
 
 def _bs(transfer, wind, modulate=True, alpha0=0.0, vstar=12.0):
-    lf = CorrectedQuasiSteadyLF(STATIC, B, RHO, alpha0=alpha0, aero_centre=(0.0, 0.25, 0.25))
+    lf = CorrectedQuasiSteady(STATIC, B, RHO, alpha0=alpha0, aero_centre=(0.0, 0.25, 0.25))
     hf = RheologicalSelfExcited(transfer, B, RHO, alpha_static=alpha0)
     return BandSuperposition.from_record(lf, hf, wind, vstar=vstar, modulate=modulate)
 
@@ -75,7 +76,7 @@ def test_constant_lf_angle_equals_rheological_model_at_that_angle():
     ref_model = RheologicalSelfExcited(tr, B, RHO, alpha_static=a_star)
     ref = simulate_forced(ref_model, motion, SteadyWind(U), dt=DT, n_steps=600)
     z = jnp.zeros(3)
-    F_static = bs.lf_model.forces(None, Kinematics(z, z, z), WindSample(*(jnp.asarray(v) for v in (U, 0.0, 0.0, U * math.tan(a_star)))))
+    F_static = bs.lf_model.forces(None, 0.0, Kinematics(z, z, z), WindSample.frozen(U, 0.0, 0.0, U * math.tan(a_star)))
     diff = np.asarray(res.forces) - np.asarray(F_static) - np.asarray(ref.forces)
     assert np.max(np.abs(diff)) < 1e-9 * np.max(np.abs(np.asarray(ref.forces)))
     t = np.asarray(res.t)
@@ -122,15 +123,15 @@ def test_hnl_flutter_equals_lu_flutter():
     Bp, rho = 31.0, 1.22
     st = section_model(22740.0, 2.47e6, (0.100, 0.278), 0.003, dofs="zt")
     lu = LinearUnsteady(flat_plate_jones(), Bp, rho)
-    Ucr = float(fl.flutter_speed(lu.flutter_system(st), 120.0).U_cr)
+    Ucr = float(fl.flutter_speed(fl.LinearModelSystem(st, lu), 120.0).U_cr)
     coeff = PolynomialStaticCoefficients([[0.0, 0.0, 0.0], [0.0, 2 * np.pi, 0.0], [0.0, np.pi / 2, 0.0]])
     growth = []
     for fac in (0.97, 1.03):
         Us = fac * Ucr
         n, dt = 2400, 0.05
         wind = TimeSeriesWind(Us, dt, u=np.zeros(n + 1), w=np.zeros(n + 1))
-        lf = CorrectedQuasiSteadyLF(coeff, Bp, rho, alpha0=math.radians(1.0))
-        hnl = BandSuperposition.from_record(lf, lu, wind, vstar=12.0)
+        lf = CorrectedQuasiSteady(coeff, Bp, rho, alpha0=math.radians(1.0))
+        hnl = HybridNonlinear.from_record(lf, lu, wind, vstar=12.0)
         res = simulate(st, hnl, SteadyWind(Us), dt=dt, n_steps=n, eta0=jnp.array([0.0, 0.01]))
         th = np.asarray(res.q)[:, 0, 2]
         th = th - np.mean(th[-400:])  # remove the static twist of the mean moment
@@ -138,7 +139,7 @@ def test_hnl_flutter_equals_lu_flutter():
         growth.append(np.max(np.abs(th[t > 100])) / np.max(np.abs(th[(t > 10) & (t < 30)])))
         # and the rate itself: half peak-to-peak amplitudes of θ after the heave-like mode has decayed
         # equal Re λ of the LU flutter mode (eigenvalues of the same RFA state space)
-        lam = np.linalg.eigvals(np.asarray(lu.flutter_system(st).state_matrix(Us)))
+        lam = np.linalg.eigvals(np.asarray(fl.LinearModelSystem(st, lu).state_matrix(Us)))
         lam = lam[np.argmax(np.where(lam.imag > 0, lam.real, -np.inf))]
         late = t > 40
         x, tl = th[late], t[late]
@@ -154,7 +155,7 @@ def test_gradient_of_bs_statistic_matches_finite_differences():
     # d(mean-square HF moment)/d(rheological parameters) through the scan vs central differences
     wind = _lf_record(4.02, lambda t: U * np.tan(DALPHA * np.sin(2 * np.pi * F_LF * t)))
     motion = HarmonicMotion.torsional(F_HF, TH0)
-    lf = CorrectedQuasiSteadyLF(STATIC, B, RHO, aero_centre=(0.0, 0.25, 0.25))
+    lf = CorrectedQuasiSteady(STATIC, B, RHO, aero_centre=(0.0, 0.25, 0.25))
     base = BandSuperposition.from_record(lf, RheologicalSelfExcited(_transfer(), B, RHO), wind, vstar=12.0)
 
     def stat(p):
@@ -173,7 +174,7 @@ def test_gradient_of_bs_statistic_matches_finite_differences():
 
 def test_bad_input_threshold_outside_record_band():
     wind = _lf_record(4.0, lambda t: np.zeros_like(t))
-    lf = CorrectedQuasiSteadyLF(STATIC, B, RHO)
+    lf = CorrectedQuasiSteady(STATIC, B, RHO)
     hf = RheologicalSelfExcited(_transfer(), B, RHO)
     with pytest.raises(ValueError, match="outside the record's band"):
         BandSuperposition.from_record(lf, hf, wind, f_cut=80.0)  # above Nyquist (50 Hz)
@@ -182,4 +183,10 @@ def test_bad_input_threshold_outside_record_band():
     with pytest.raises(ValueError, match="exactly one"):
         BandSuperposition.from_record(lf, hf, wind, f_cut=1.0, vstar=12.0)
     with pytest.raises(ValueError, match="disagree on alpha"):
-        BandSuperposition.from_record(lf, RheologicalSelfExcited(_transfer(), B, RHO, alpha_static=0.1), wind, f_cut=1.0)
+        BandSuperposition.from_record(lf, RheologicalSelfExcited(_transfer(), B, RHO, alpha_static=0.1), wind,
+                                      f_cut=1.0)
+    # one final class per HF model: an LU HF model is the HNL model, a rheological one the BS model
+    with pytest.raises(ValueError, match="HybridNonlinear"):
+        BandSuperposition.from_record(lf, LinearUnsteady(flat_plate_jones(), B, RHO), wind, f_cut=1.0)
+    with pytest.raises(ValueError, match="must be a LinearUnsteady"):
+        HybridNonlinear.from_record(lf, hf, wind, f_cut=1.0)

@@ -8,18 +8,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hysteresis_fixtures import A0, BETA, RHO, STATIC, B, U  # noqa: E402
 
-from jaxaero.forces.base import Kinematics, WindSample
-from jaxaero.forces.hysteresis import (
-    DianaHysteresis,
-    WindSampleWithRates,
-    WithRates,
-    diana2010_demonstration,
-    torsional_derivatives,
-)
-from jaxaero.forces.quasi_steady import QuasiSteady
-from jaxaero.io import load_case
-from jaxaero.loops import (
+from jaxaero._results import RESULTS
+from jaxaero.experiments import (
     HarmonicAngleGust,
     MotionEquivalentGust,
     energy_sign,
@@ -30,11 +22,17 @@ from jaxaero.loops import (
     time_work,
     torsional_loop,
 )
+from jaxaero.forces.base import Kinematics, WindSample
+from jaxaero.forces.hysteresis import (
+    DianaHysteresis,
+    diana2010_demonstration,
+    torsional_derivatives,
+)
+from jaxaero.forces.quasi_steady import QuasiSteady
+from jaxaero.io import load_case
 from jaxaero.motion import HarmonicMotion
-from jaxaero.simulate import SUCCESS, simulate
-from jaxaero.wind import HarmonicWind
-
-from hysteresis_fixtures import A0, B, BETA, RHO, STATIC, U  # noqa: E402
+from jaxaero.simulate import simulate, simulate_forced
+from jaxaero.wind import HarmonicWind, TimeSeriesWind
 
 
 def model(**kw):
@@ -54,7 +52,7 @@ def test_angle_of_attack_is_d10_eq4_and_rate_is_its_time_derivative():
     m = model()
     motion = HarmonicMotion([0.8, 1.3], jnp.array([[0.01, 0.02, 0.03], [0.005, -0.01, 0.02]]),
                             phase=jnp.array([[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]]))
-    wind = WithRates(HarmonicWind(U, [0.7, 1.1], u_amplitude=[0.3, 0.2], w_amplitude=[0.2, 0.1], w_phase=[0.0, 1.0]))
+    wind = HarmonicWind(U, [0.7, 1.1], u_amplitude=[0.3, 0.2], w_amplitude=[0.2, 0.1], w_phase=[0.0, 1.0])
 
     @jax.jit
     def psi_rate(t):
@@ -91,10 +89,10 @@ def test_zero_beta_reduces_to_quasi_steady_with_half_chord_centre():
     rng = np.random.default_rng(1)
     q, qd = rng.normal(scale=0.02, size=(4, 3)), rng.normal(scale=0.2, size=(4, 3))
     kin = Kinematics(jnp.asarray(q), jnp.asarray(qd), jnp.zeros((4, 3)))
-    ws = WindSample(jnp.full(4, U), jnp.asarray(rng.normal(scale=0.3, size=4)), jnp.zeros(4),
+    ws = WindSample.frozen(jnp.full(4, U), jnp.asarray(rng.normal(scale=0.3, size=4)), jnp.zeros(4),
                     jnp.asarray(rng.normal(scale=0.3, size=4)))
-    got = eqx.filter_jit(lambda m, k, w: m.forces(m.init(k, w), k, w))(hm, kin, ws)
-    np.testing.assert_allclose(got, eqx.filter_jit(lambda m, k, w: m.forces(None, k, w))(qs, kin, ws), rtol=1e-12)
+    got = eqx.filter_jit(lambda m, k, w: m.forces(m.init(k, w), 0.0, k, w))(hm, kin, ws)
+    np.testing.assert_allclose(got, eqx.filter_jit(lambda m, k, w: m.forces(None, 0.0, k, w))(qs, kin, ws), rtol=1e-12)
 
 
 def test_bad_parameters_raise_naming_the_field():
@@ -173,7 +171,8 @@ def test_smooth_element_converges_to_sharp_element():
         smooth = torsional_loop(model(mode="smooth", sharpness=s), U=U, vstar=VSTAR, amplitude=AMP)
         np.testing.assert_allclose(smooth.psi, sharp.psi, rtol=1e-14)
         err = float(np.max(np.abs(np.asarray(smooth.C - sharp.C)[:, 2])))
-        bound = 1.5 * (0.2785 * 0.01 / s + float(np.max(np.abs(sharp.rate))) * math.exp(-s * margin / math.radians(1.0)))
+        bound = 1.5 * (0.2785 * 0.01 / s
+                       + float(np.max(np.abs(sharp.rate))) * math.exp(-s * margin / math.radians(1.0)))
         assert err <= bound * 1.0001
         errs.append(err)
     assert errs[0] > errs[1] > errs[2]
@@ -230,13 +229,44 @@ def test_loops_from_motion_and_from_gust_with_equal_psi_coincide():
     assert np.ptp(np.asarray(gst.theta)) == 0.0 and np.ptp(np.asarray(mot.theta)) > 0
 
 
-def test_with_rates_gives_exact_wind_derivatives():
-    # d/dt of a cos(2πft + φ) = −2πf a sin(2πft + φ) (analytic).
-    wind = WithRates(HarmonicWind.vertical_gust(U, 1.0, 0.7, phase=0.3))
+def test_every_wind_sample_carries_exact_rates():
+    # d/dt of a cos(2πft + φ) = −2πf a sin(2πft + φ) (analytic); no wrapper is needed.
+    wind = HarmonicWind.vertical_gust(U, 1.0, 0.7, phase=0.3)
     s = wind.evaluate(0.4)
-    assert isinstance(s, WindSampleWithRates)
     a = U * math.tan(math.radians(1.0))
-    np.testing.assert_allclose(s.wdot, -2 * math.pi * 0.7 * a * math.sin(2 * math.pi * 0.7 * 0.4 + 0.3), rtol=1e-14)
+    np.testing.assert_allclose(s.w_dot, -2 * math.pi * 0.7 * a * math.sin(2 * math.pi * 0.7 * 0.4 + 0.3), rtol=1e-14)
+    np.testing.assert_allclose(s.u_dot, 0.0, atol=0.0)
+
+
+def test_turbulent_time_series_gives_the_hysteresis_model_the_exact_rates():
+    # A turbulent TimeSeriesWind (random u, w records) in a forced-motion run of the polynomial model
+    # (memoryless, so the saved forces are a pure function of t): the forces at t_k must equal the model
+    # evaluated by hand with the exact slopes of the linear interpolant, (x_{k+1} − x_k)/dt (numpy,
+    # independent of the AD rates) — what the old ``WithRates`` wrapper supplied.  Forgetting the rates
+    # (u̇ = ẇ = 0) changes the forces by far more than the tolerance, so the test can fail.
+    rng = np.random.default_rng(3)
+    n, dt = 401, 0.01
+    u, w = rng.normal(scale=0.4, size=n), rng.normal(scale=0.3, size=n)
+    wind = TimeSeriesWind(U, dt, u=u, w=w)
+    m = model().without_element()
+    motion = HarmonicMotion(1.1, jnp.array([0.0, 0.01, 0.02]), mean=(0.0, 0.0, 0.01))
+    res = simulate_forced(m, motion, wind, dt=dt, n_steps=n - 1)
+    k = np.arange(n - 1)
+    kin = jax.vmap(motion.evaluate)(jnp.asarray(k * dt))
+
+    def by_hand(ud, wd):
+        z = jnp.zeros(n - 1)
+        ws = WindSample(jnp.full(n - 1, U), jnp.asarray(u[:-1]), z, jnp.asarray(w[:-1]),
+                        jnp.asarray(ud), z, jnp.asarray(wd))
+        return np.asarray(m.forces(m.init(kin, ws), 0.0, kin, ws))
+
+    exact = by_hand(np.diff(u) / dt, np.diff(w) / dt)
+    np.testing.assert_allclose(np.asarray(res.forces), exact, rtol=1e-12, atol=1e-12 * np.max(np.abs(exact)))
+    s = wind.evaluate(0.155)  # inside [t_15, t_16]
+    np.testing.assert_allclose([float(s.u_dot), float(s.w_dot)], [(u[16] - u[15]) / dt, (w[16] - w[15]) / dt],
+                               rtol=1e-12)
+    frozen = by_hand(np.zeros(n - 1), np.zeros(n - 1))
+    assert np.max(np.abs(frozen - exact)) > 1e-3 * np.max(np.abs(exact))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -258,10 +288,10 @@ def test_amplitude_driven_instability_d10_section():
     rms = {}
     angles = jnp.array([0.5, 1.0])
     for name, mod in (("nl", nl), ("lin", lin)):
-        run = jax.vmap(lambda ang: simulate(S, mod, WithRates(HarmonicWind.vertical_gust(U, ang, 0.7)), dt=0.01,
+        run = jax.vmap(lambda ang: simulate(S, mod, HarmonicWind.vertical_gust(U, ang, 0.7), dt=0.01,
                                             n_steps=6000, eta0=eta_s, save_every=5))
         r = run(angles)
-        assert np.all(np.asarray(r.status) == SUCCESS)
+        assert np.all(np.asarray(r.status == RESULTS.successful))
         th = np.asarray(r.q[:, -600:, 0, 2]) - theta_s  # last 30 s
         for i, ang in enumerate((0.5, 1.0)):
             rms[name, ang] = float(np.std(th[i]))

@@ -6,6 +6,7 @@ import pathlib
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hysteresis_fixtures import A0, BETA, RHO, STATIC, B, U  # noqa: E402
 
 from identification.loops import (
     LoopRecord,
@@ -17,10 +18,9 @@ from identification.loops import (
     vstar_weights,
     write_loops_csv,
 )
+from jaxaero.experiments import torsional_loop
 from jaxaero.forces.hysteresis import DianaHysteresis
-from jaxaero.loops import torsional_loop
 
-from hysteresis_fixtures import A0, B, BETA, RHO, STATIC, U  # noqa: E402
 TH_TRUE = A0 + math.radians(1.6)
 C_TRUE = np.array([0.0, 0.3, 1.5])
 SHARP = 5.0
@@ -42,7 +42,8 @@ def clean_loops():
 def noisy(clean_loops):
     sd = np.array([np.std(np.concatenate([np.asarray(lp.C[:, j]) for lp in clean_loops])) for j in range(3)])
     rng = np.random.default_rng(42)
-    recs = [LoopRecord(np.asarray(lp.t), np.asarray(lp.psi), np.asarray(lp.C) + NOISE * sd * rng.normal(size=lp.C.shape),
+    recs = [LoopRecord(np.asarray(lp.t), np.asarray(lp.psi),
+                       np.asarray(lp.C) + NOISE * sd * rng.normal(size=lp.C.shape),
                        U, float(lp.vstar)) for lp in clean_loops]
     return prepare_loops(recs, B=B), sd
 

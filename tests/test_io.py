@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxaero._results import RESULTS
 from jaxaero.aero.derivatives import FlatPlateDerivatives, TabulatedFlutterDerivatives
 from jaxaero.aero.static import LinearStaticCoefficients, TabulatedStaticCoefficients
 from jaxaero.io import (
@@ -18,7 +19,6 @@ from jaxaero.io import (
     result_summary,
     write_result_csv,
 )
-from jaxaero.simulate import SUCCESS
 from jaxaero.structure import ModalStructure
 from jaxaero.wind import HarmonicWind, TimeSeriesWind
 
@@ -44,7 +44,7 @@ def test_embedded_case_loads_cites_source_and_runs(name):
     assert case.name == name  # invariant: [case] name equals the file stem
     assert len(case.source) > 20
     res = case.run(duration=200 * case.simulation.dt)  # 200 steps
-    assert int(res.status) == SUCCESS
+    assert res.status == RESULTS.successful
     assert res.t.shape[0] == 200
     assert np.all(np.isfinite(np.asarray(res.q)))
 
@@ -160,7 +160,7 @@ def test_user_case_by_path_resolves_csv_relative_to_toml(tmp_path, monkeypatch):
     tk = 2.3
     assert float(w.evaluate(tk).w) == pytest.approx(0.5 * np.sin(2 * np.pi * 0.2 * tk), abs=1e-12)
     res = c.run(duration=1.0)
-    assert int(res.status) == SUCCESS and res.t.shape[0] == 10  # 1 s / 0.05 s, save_every = 2
+    assert res.status == RESULTS.successful and res.t.shape[0] == 10  # 1 s / 0.05 s, save_every = 2
 
 
 def test_load_case_by_string_path_and_unknown_name():
@@ -182,6 +182,7 @@ def test_result_csv_round_trip(tmp_path):
     np.testing.assert_array_equal(cols["theta"], np.asarray(res.q[:, 0, 2]))
     np.testing.assert_array_equal(cols["L"], np.asarray(res.forces[:, 0, 1]))
     s = result_summary(res)
+    assert (s["status"], s["status_code"], s["status_message"]) == ("successful", 0, "success")
     assert s["rms"]["z"] == pytest.approx(np.sqrt(np.mean(cols["z"] ** 2)), rel=1e-14)
     assert s["max"]["theta"] == pytest.approx(np.max(np.abs(cols["theta"])), rel=1e-14)
 
@@ -262,7 +263,8 @@ def _assert_names(msg, *parts):
         ("B = 31.0\n", "", ["deck.toml", "[deck] B", "missing"]),  # missing required field
         ('source = "test"\n', "", ["deck.toml", "[case] source", "missing"]),
         ("B = 31.0", 'B = "31"', ["deck.toml", "[deck] B", "'31'", "number"]),  # wrong type
-        ('kind = "section"', 'kind = "sectoin"', ["deck.toml", "[structure] kind", "'sectoin'", "'section'", "'modal'"]),
+        ('kind = "section"', 'kind = "sectoin"',
+         ["deck.toml", "[structure] kind", "'sectoin'", "'section'", "'modal'"]),
         ('kind = "table"\nfile = "static.csv"', 'kind = "spline"\nfile = "static.csv"',
          ["deck.toml", "[aero.static] kind", "'spline'", "'polynomial'"]),
         ('convention = "simiu-scanlan"', 'convention = "scanlan"',
@@ -274,7 +276,8 @@ def _assert_names(msg, *parts):
         ("frequency_hz = [0.1, 0.278]", "frequency_hz = [0.1, 0.2, 0.278]",
          ["deck.toml", "[structure] frequency_hz", "[0.1, 0.2, 0.278]", "expected 2"]),
         ("[model]\n", "[modle]\n", ["deck.toml", "[modle]", "unknown"]),  # unknown top-level key
-        ("dofs = \"zt\"", "dofs = \"zt\"\nfrequncy_hz = 1.0", ["deck.toml", "[structure] frequncy_hz", "1.0", "unknown key"]),
+        ("dofs = \"zt\"", "dofs = \"zt\"\nfrequncy_hz = 1.0",
+         ["deck.toml", "[structure] frequncy_hz", "1.0", "unknown key"]),
         ('name = "QS"', 'name = "XQS"', ["deck.toml", "[model] name", "'XQS'", "'LQS'"]),
         ("duration = 1.0", "duration = nan", ["deck.toml", "[simulation] duration", "nan", "finite"]),
     ],
@@ -282,6 +285,31 @@ def _assert_names(msg, *parts):
 def test_bad_toml_fields(tmp_path, old, new, parts):
     assert old in BASE
     _assert_names(_error(tmp_path, text=BASE.replace(old, new, 1)), *parts)
+
+
+@pytest.mark.parametrize(
+    "model, parts",
+    [
+        # the [model] keys come from the registry: each model declares the ones it reads
+        ('name = "QS"\nn_lags = 2', ["deck.toml", "[model] n_lags", "2", "unknown key", "'QS'", "aero_centre"]),
+        ('name = "LU"\naero_centre = [0, 0.25, 0]',
+         ["deck.toml", "[model] aero_centre", "unknown key", "'LU'", "n_lags"]),
+        ('name = "LU"\nn_lags = 0', ["deck.toml", "[model] n_lags", "0", ">= 1"]),
+        # per-speed models are chosen at run time (simulate --model), not in the file
+        ('name = "CMBM"', ["deck.toml", "[model] name", "'CMBM'", "unknown model", "'LU'"]),
+    ],
+)
+def test_model_section_follows_the_registry(tmp_path, model, parts):
+    _assert_names(_error(tmp_path, text=BASE.replace('name = "QS"', model, 1)), *parts)
+
+
+def test_lu_without_flutter_derivatives_is_a_load_error(tmp_path):
+    fd_section = '[aero.flutter_derivatives]\nkind = "table"\nfile = "fd.csv"\nconvention = "simiu-scanlan"\n'
+    assert fd_section in BASE
+    text = BASE.replace(fd_section, "")
+    text = text.replace('name = "QS"', 'name = "LU"')
+    _assert_names(_error(tmp_path, text=text), "deck.toml", "[model] name", "'LU'", "flutter derivatives",
+                  "[aero.flutter_derivatives]")
 
 
 def _static_rows(rows):

@@ -38,7 +38,9 @@ def test_free_bivariate_equals_numpy_lstsq():
     A = np.array([[b**i * t**j for i in range(DEG[0] + 1) for j in range(DEG[1] + 1)] for b, t in zip(B, T)])
     ref = np.linalg.lstsq(A, v, rcond=None)[0]
     fit = fit_bivariate(B, T, v, DEG)
-    np.testing.assert_allclose(np.asarray(fit.polynomial.coefficients).ravel(), ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+    np.testing.assert_allclose(
+        np.asarray(fit.polynomial.coefficients).ravel(), ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max()
+    )
     np.testing.assert_allclose(fit.polynomial(B, T), A @ ref, atol=1e-13)
     # R² as defined: 1 − RSS/TSS (computed with numpy)
     r = v - A @ ref
@@ -128,7 +130,8 @@ def test_inequality_constraints_match_trust_constr():
         jac=lambda x: 2 * A.T @ (A @ x - v), hess=lambda x: 2 * A.T @ A,
         constraints=[scipy.optimize.LinearConstraint(C, d, d), scipy.optimize.LinearConstraint(G, h, np.inf)],
         options={"gtol": 1e-13, "xtol": 1e-14, "maxiter": 10000})
-    np.testing.assert_allclose(fit.polynomial(gb, gt), (np.asarray(design_matrix(deg, gt.ravel(), gb.ravel())) @ res.x).reshape(gb.shape), atol=1e-6)
+    ref = (np.asarray(design_matrix(deg, gt.ravel(), gb.ravel())) @ res.x).reshape(gb.shape)
+    np.testing.assert_allclose(fit.polynomial(gb, gt), ref, atol=1e-6)
     assert float(jnp.sum(fit.residuals**2)) <= res.fun * (1 + 1e-6)
 
 

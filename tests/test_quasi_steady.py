@@ -29,7 +29,7 @@ def _kin(q, qd):
 
 
 def _wind(u=0.0, w=0.0, U=U):
-    return WindSample(jnp.asarray(U, float), jnp.asarray(u, float), jnp.asarray(0.0), jnp.asarray(w, float))
+    return WindSample.frozen(jnp.asarray(U, float), jnp.asarray(u, float), jnp.asarray(0.0), jnp.asarray(w, float))
 
 
 def test_static_deck_forces_equal_half_rho_U2_B_C():
@@ -38,7 +38,7 @@ def test_static_deck_forces_equal_half_rho_U2_B_C():
     expected = 0.5 * RHO * U**2 * B * np.array([C[0], C[1], B * C[2]])
     for cls in (Steady, LinearSteady, QuasiSteady, LinearQuasiSteady):
         m = cls(COEFFS, B, RHO, ALPHA0, M_J)
-        F = m.forces(None, _kin(np.zeros(3), np.zeros(3)), _wind())
+        F = m.forces(None, 0.0, _kin(np.zeros(3), np.zeros(3)), _wind())
         np.testing.assert_allclose(F, expected, rtol=1e-13)
 
 
@@ -46,7 +46,7 @@ def test_qs_static_rotation_reads_coefficient_at_alpha0_plus_theta():
     m = QuasiSteady(COEFFS, B, RHO, ALPHA0, M_J)
     th = np.deg2rad(3.0)
     C = np.asarray(COEFFS(ALPHA0 + th))
-    F = m.forces(None, _kin([0.0, 0.0, th], np.zeros(3)), _wind())
+    F = m.forces(None, 0.0, _kin([0.0, 0.0, th], np.zeros(3)), _wind())
     np.testing.assert_allclose(F, 0.5 * RHO * U**2 * B * np.array([C[0], C[1], B * C[2]]), rtol=1e-13)
 
 
@@ -59,15 +59,15 @@ def test_qs_vertical_gust_rotates_force_axes():
     q = 0.5 * RHO * (U**2 + w**2) * B
     D = q * (C[0] * np.cos(beta) - C[1] * np.sin(beta))
     L = q * (C[0] * np.sin(beta) + C[1] * np.cos(beta))
-    F = m.forces(None, _kin(np.zeros(3), np.zeros(3)), _wind(w=w))
+    F = m.forces(None, 0.0, _kin(np.zeros(3), np.zeros(3)), _wind(w=w))
     np.testing.assert_allclose(F, [D, L, q * B * C[2]], rtol=1e-12)
 
 
 def test_heave_velocity_equals_opposite_gust():
     # Galilean invariance: a deck moving up at ż sees the same relative wind as a downward gust w = −ż.
     m = QuasiSteady(COEFFS, B, RHO, ALPHA0, M_J)
-    F1 = m.forces(None, _kin(np.zeros(3), [0.0, 1.5, 0.0]), _wind())
-    F2 = m.forces(None, _kin(np.zeros(3), np.zeros(3)), _wind(w=-1.5))
+    F1 = m.forces(None, 0.0, _kin(np.zeros(3), [0.0, 1.5, 0.0]), _wind())
+    F2 = m.forces(None, 0.0, _kin(np.zeros(3), np.zeros(3)), _wind(w=-1.5))
     np.testing.assert_allclose(F1, F2, rtol=1e-13)
 
 
@@ -81,7 +81,7 @@ def test_lqs_is_linearised_qs_error_quadratic_in_amplitude():
     def err(eps):
         kin = _kin(eps * direction_q, eps * direction_qd)
         wind = _wind(u=eps * 2.0, w=eps * 1.0)
-        return np.abs(np.asarray(qs.forces(None, kin, wind) - lqs.forces(None, kin, wind)))
+        return np.abs(np.asarray(qs.forces(None, 0.0, kin, wind) - lqs.forces(None, 0.0, kin, wind)))
 
     e1, e2, e3 = err(1e-2), err(5e-3), err(2.5e-3)
     ratios = e1 / e2, e2 / e3
@@ -118,7 +118,8 @@ def test_steady_models_ignore_motion():
     for cls in (Steady, LinearSteady):
         m = cls(COEFFS, B, RHO, ALPHA0, M_J)
         np.testing.assert_array_equal(
-            m.forces(None, kin, _wind(u=1.0, w=0.5)), m.forces(None, _kin(np.zeros(3), np.zeros(3)), _wind(u=1.0, w=0.5))
+            m.forces(None, 0.0, kin, _wind(u=1.0, w=0.5)),
+            m.forces(None, 0.0, _kin(np.zeros(3), np.zeros(3)), _wind(u=1.0, w=0.5)),
         )
 
 
@@ -127,10 +128,10 @@ def test_forces_broadcast_over_nodes_and_grad():
     n = 5
     q = jnp.zeros((n, 3)).at[:, 2].set(jnp.linspace(0, 0.02, n))
     kin = Kinematics(q, jnp.zeros((n, 3)), jnp.zeros((n, 3)))
-    F = m.forces(None, kin, _wind().broadcast((n,)))
+    F = m.forces(None, 0.0, kin, _wind().broadcast((n,)))
     assert F.shape == (n, 3)
     # dM/dθ of QS on a still deck = ½ρU²B² C_M′(α0 + θ) (chain rule on K17 eq. 3)
-    g = jax.grad(lambda th: m.forces(None, _kin([0.0, 0.0, th], np.zeros(3)), _wind())[2])(0.0)
+    g = jax.grad(lambda th: m.forces(None, 0.0, _kin([0.0, 0.0, th], np.zeros(3)), _wind())[2])(0.0)
     np.testing.assert_allclose(g, 0.5 * RHO * U**2 * B**2 * COEFFS.derivative(ALPHA0)[2], rtol=1e-12)
 
 
@@ -149,5 +150,5 @@ def test_make_model_and_validation():
 def test_qs_still_air_still_deck_is_finite_and_zero():
     # U = 0 and no motion: no relative wind, so no force (and no NaN from the 0/0 direction).
     m = QuasiSteady(COEFFS, B, RHO, ALPHA0, M_J)
-    F = m.forces(None, _kin(np.zeros(3), np.zeros(3)), _wind(U=0.0))
+    F = m.forces(None, 0.0, _kin(np.zeros(3), np.zeros(3)), _wind(U=0.0))
     np.testing.assert_array_equal(F, np.zeros(3))

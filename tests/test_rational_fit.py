@@ -17,7 +17,8 @@ from identification.rational import (
     projected_loss,
 )
 from jaxaero.aero.derivatives import FlatPlateDerivatives
-from jaxaero.aero.special import theodorsen
+from jaxaero.aero.rational import fit_theodorsen_lags, rational_basis, solve_rational_coefficients
+from jaxaero.aero.theodorsen import theodorsen
 
 K_DENSE = np.geomspace(0.01, 10.0, 3000)
 
@@ -104,9 +105,9 @@ def test_bad_input():
     H = np.ones(5, complex)
     with pytest.raises(ValueError, match="too few"):
         fit_rational(K, H, 4, terms=(0, 1, 2))
-    with pytest.raises(ValueError, match="non-finite"):
+    with pytest.raises(ValueError, match=r"fit_rational: data: non-finite value \(nan\+0j\) at data\[2\]"):
         fit_rational(K, np.array([1, 2, np.nan, 1, 1], complex), 1, terms=(0,))
-    with pytest.raises(ValueError, match="K must be finite and > 0"):
+    with pytest.raises(ValueError, match=r"fit_rational: K must be > 0; got -0\.1 at K\[0\]"):
         fit_rational(-K, H, 1, terms=(0,))
     with pytest.raises(ValueError, match="init_poles"):
         fit_rational(K, H, 1, terms=(0,), init_poles=[-0.3])
@@ -211,7 +212,46 @@ def test_minimax_bad_input():
     H = np.ones(5, complex)
     with pytest.raises(ValueError, match=r"norm must be one of .*got norm='linf'"):
         fit_rational(K, H, 1, terms=(0,), norm="linf")
-    with pytest.raises(ValueError, match="norm"):
+    # a wrong type: ValueError from the library's own check, or TypeError from the jaxtyping/beartype
+    # runtime check of the annotation ``norm: str`` when JAXAERO_STRICT is on (tests/conftest.py)
+    with pytest.raises((ValueError, TypeError), match="norm"):
         fit_theodorsen(2, norm=None)
     with pytest.raises(ValueError, match="minimax_iterations"):
         fit_rational(K, H, 1, terms=(0,), norm="max", minimax_iterations=0)
+
+
+def test_linear_solve_matches_numpy_lstsq():
+    # Independent computation: numpy.linalg.lstsq (SVD) on the explicit real-stacked, weighted basis
+    # [1, p, p/(p + d_n)] built here by hand, for given poles; the core solve is the one every fit uses.
+    rng = np.random.default_rng(3)
+    K = np.geomspace(0.05, 4.0, 60)
+    p = 1j * K
+    d = np.array([0.2, 1.5])
+    Y = rng.normal(size=(60, 2)) + 1j * rng.normal(size=(60, 2))
+    w = rng.uniform(0.5, 2.0, size=60)
+    Phi = np.stack([np.ones_like(p), p, p / (p + d[0]), p / (p + d[1])], axis=1)
+    np.testing.assert_allclose(np.asarray(rational_basis(jnp.asarray(p), jnp.asarray(d), (0, 1))), Phi, rtol=1e-15)
+    sw = np.sqrt(w)[:, None]
+    A = np.concatenate([sw * Phi.real, sw * Phi.imag])
+    ref = np.linalg.lstsq(A, np.concatenate([sw * Y.real, sw * Y.imag]), rcond=None)[0]
+    c, r = solve_rational_coefficients(jnp.asarray(p), jnp.asarray(d), jnp.asarray(Y), jnp.asarray(w), (0, 1))
+    np.testing.assert_allclose(np.asarray(c), ref, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(r), Phi @ ref - Y, rtol=1e-10, atol=1e-12)
+
+
+def test_fixed_pole_theodorsen_lags_match_numpy_lstsq():
+    # Independent computation: the Jones-form amplitudes of C(k) ≈ 1 − Σ a_n ik/(ik + b_n) for fixed poles
+    # (constant fixed at C(0) = 1) by numpy.linalg.lstsq, on the default grid of fit_theodorsen_lags.
+    for poles in ((0.02, 0.08, 0.25, 0.8), (0.03, 0.25)):
+        b = np.asarray(poles)
+        k = np.geomspace(0.01, 5.0, 200)
+        C = np.asarray(theodorsen(k))
+        basis = -(1j * k[:, None]) / (1j * k[:, None] + b[None, :])
+        ref = np.linalg.lstsq(np.concatenate([basis.real, basis.imag]), np.concatenate([(C - 1).real, (C - 1).imag]),
+                              rcond=None)[0]
+        a, b_out = fit_theodorsen_lags(poles)
+        np.testing.assert_allclose(a, ref, rtol=1e-12)
+        np.testing.assert_array_equal(b_out, b)
+    with pytest.raises(ValueError, match=r"fit_theodorsen_lags: poles_k must be > 0; got -0\.1 at poles_k\[1\]"):
+        fit_theodorsen_lags((0.02, -0.1))
+

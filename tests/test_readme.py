@@ -40,3 +40,14 @@ def test_python_example_runs_and_agrees_with_finite_differences():
     dn = eqx.tree_at(lambda s: s.structure.frequency_hz, system, f.at[1].add(-h))
     fd = (flutter_speed(up, 150.0).U_cr - flutter_speed(dn, 150.0).U_cr) / (2 * h)
     np.testing.assert_allclose(dU.structure.frequency_hz[1], fd, rtol=1e-5)
+
+
+def test_fit_through_the_simulator_example_recovers_the_truth():
+    """The README's second Python example: noise-free synthetic data from c_M = 1.5, so the fit through
+    the simulator must return 1.5 (round-off) with a full-rank, successful fit."""
+    scope = {}
+    exec(compile(_blocks("python")[0], "README.md", "exec"), scope)  # noqa: S102 (defines load_case)
+    exec(compile(_blocks("python")[1], "README.md", "exec"), scope)  # noqa: S102
+    fit = scope["fit"]
+    assert fit.ok and fit.rank == 1
+    np.testing.assert_allclose(fit.values["element_damping"], [0.0, 0.0, 1.5], rtol=1e-8, atol=1e-12)

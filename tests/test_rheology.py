@@ -33,8 +33,10 @@ def _random_bank(seed, n1=1, n2=1):
     k2 in [0.5, 2] (decay rates (U/B)·d1 and (U/B)·r2/2 ≥ 4.75 /s for the transient)."""
     rng = np.random.default_rng(seed)
     na = ALPHA.shape[0]
-    g = lambda *s: rng.normal(size=(1, *s)) + 0.3 * rng.normal(size=(1, *s)) * np.asarray(ALPHA).reshape(na, *([1] * len(s)))
-    pos = lambda lo, hi, *s: rng.uniform(lo, hi, size=(1, *s)) * (1 + 0.5 * np.asarray(ALPHA).reshape(na, *([1] * len(s))))
+    g = lambda *s: (rng.normal(size=(1, *s))
+                    + 0.3 * rng.normal(size=(1, *s)) * np.asarray(ALPHA).reshape(na, *([1] * len(s))))
+    pos = lambda lo, hi, *s: (rng.uniform(lo, hi, size=(1, *s))
+                              * (1 + 0.5 * np.asarray(ALPHA).reshape(na, *([1] * len(s)))))
     return RheologicalTransfer.from_physical(
         ALPHA, k0=g(3, 3), c0=g(3, 3), m0=0.1 * g(3, 3), k1=g(3, 3, n1), d1=pos(1.0, 1.5, 3, 3, n1),
         m2=g(3, 3, n2), k2=pos(0.5, 2.0, 3, 3, n2), r2=pos(1.0, 1.5, 3, 3, n2), batch_shape=(3, 3),
@@ -68,7 +70,8 @@ def test_stability_by_construction():
     rng = np.random.default_rng(3)
     n1, n2 = 2, 2
     raw = lambda *s: jnp.asarray(3.0 * rng.normal(size=s))
-    tr = RheologicalTransfer(ALPHA, raw(3), raw(3), raw(3), raw(3, n1), raw(3, n1), raw(3, n2), raw(3, n2), raw(3, n2), "linear")
+    tr = RheologicalTransfer(ALPHA, raw(3), raw(3), raw(3), raw(3, n1), raw(3, n1), raw(3, n2), raw(3, n2), raw(3, n2),
+                             "linear")
     for a in (-0.5, -0.1, 0.03, 0.1, 0.7):
         c0 = jnp.zeros(())
         s0 = tr.init_state(c0)
@@ -128,7 +131,8 @@ def test_alpha_modulation_sidebands_exact_amplitude():
         k2 = f(t + dt / 2, jax.tree_util.tree_map(lambda x, y: x + dt / 2 * y, s, k1))
         k3 = f(t + dt / 2, jax.tree_util.tree_map(lambda x, y: x + dt / 2 * y, s, k2))
         k4 = f(t + dt, jax.tree_util.tree_map(lambda x, y: x + dt * y, s, k3))
-        s = jax.tree_util.tree_map(lambda x, a1, a2, a3, a4: x + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4), s, k1, k2, k3, k4)
+        s = jax.tree_util.tree_map(lambda x, a1, a2, a3, a4: x + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4),
+                                   s, k1, k2, k3, k4)
         return s, F
 
     _, F = jax.lax.scan(step, tr.init_state(jnp.zeros(())), jnp.arange(n))
@@ -211,7 +215,9 @@ def test_recovery_from_synthetic_targets():
     # the report's numbers equal a direct computation
     Tf = _targets(fit.transfer)
     np.testing.assert_allclose(
-        np.asarray(q.rms_relative_error), np.sqrt(np.sum(np.abs(Tf - T) ** 2, 1) / np.sum(np.abs(T) ** 2, 1)), rtol=1e-10
+        np.asarray(q.rms_relative_error),
+        np.sqrt(np.sum(np.abs(Tf - T) ** 2, 1) / np.sum(np.abs(T) ** 2, 1)),
+        rtol=1e-10,
     )
     # between the tested angles the parameters follow the C² spline (interpolation of a linear
     # α-dependence on 3 points is exact)

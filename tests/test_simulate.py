@@ -2,16 +2,18 @@
 
 from typing import ClassVar
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxaero.aero.static import PolynomialStaticCoefficients
+from jaxaero._results import RESULTS, status_name
+from jaxaero.aero.static import PolynomialStaticCoefficients, TabulatedStaticCoefficients
 from jaxaero.forces.base import NoAerodynamicForces, linearise
 from jaxaero.forces.quasi_steady import LinearQuasiSteady, QuasiSteady
 from jaxaero.motion import HarmonicMotion
-from jaxaero.simulate import DIVERGED, SUCCESS, simulate, simulate_forced
+from jaxaero.simulate import simulate, simulate_forced
 from jaxaero.structure import section_model
 from jaxaero.wind import HarmonicWind, SteadyWind, TimeSeriesWind
 
@@ -45,7 +47,7 @@ def test_free_decay_recovers_structural_frequencies_and_damping():
     zeta = -np.real(s[order]) / np.abs(s[order])
     np.testing.assert_allclose(f, [0.74, 0.99, 1.09], rtol=1e-4)
     np.testing.assert_allclose(zeta, [0.0023, 0.0030, 0.0094], rtol=1e-4)
-    assert int(res.status) == SUCCESS
+    assert status_name(res.status) == "successful" and bool(res.ok)
 
 
 def test_lqs_growth_rate_equals_state_matrix_eigenvalues():
@@ -69,7 +71,7 @@ def test_lqs_growth_rate_equals_state_matrix_eigenvalues():
 def test_divergence_reported_as_status_without_nan():
     model = LinearQuasiSteady(COEFFS, B, RHO, alpha0=0.0, aero_centre=(0.0, 0.25, 2.0))
     res = simulate(STRUCT, model, SteadyWind(15.0), dt=0.01, n_steps=4000, eta0=jnp.array([0.0, 0.0, 0.01]))
-    assert int(res.status) == DIVERGED
+    assert status_name(res.status) == "diverged"
     assert int(res.diverged_step) > 0
     assert np.all(np.isfinite(np.asarray(res.q)))
     assert np.max(np.abs(np.asarray(res.q[:, 0, 2]))) <= 1.0
@@ -185,8 +187,8 @@ class _AddedMass(NoAerodynamicForces):
     m_a: tuple = (0.0, 0.0, 0.0)
     uses_acceleration: ClassVar[bool] = True
 
-    def forces(self, state, kin, wind):
-        return -jnp.asarray(self.m_a) * kin.qddot
+    def forces(self, state, t, kin, wind):
+        return -jnp.broadcast_to(jnp.asarray(self.m_a), kin.qddot.shape) * kin.qddot  # explicit (strict rank)
 
 
 def test_models_reading_accelerations_see_the_coupled_acceleration():
@@ -202,9 +204,7 @@ def test_models_reading_accelerations_see_the_coupled_acceleration():
 
 def test_angle_beyond_table_is_a_per_sample_status_in_a_batch():
     # A table over ±5°: a 2° gust stays inside, a 12° gust leaves it.  Inside vmap the second member
-    # must end with OUT_OF_RANGE (frozen, finite) while the first is untouched (equal to a lone run).
-    from jaxaero.aero.static import TabulatedStaticCoefficients
-    from jaxaero.simulate import OUT_OF_RANGE
+    # must end with out_of_range (frozen, finite) while the first is untouched (equal to a lone run).
 
     a = np.linspace(-5.0, 5.0, 11)
     table = TabulatedStaticCoefficients.from_degrees(a, 0.9 + 0 * a, 0.07 * a, 0.017 * a)
@@ -212,6 +212,29 @@ def test_angle_beyond_table_is_a_per_sample_status_in_a_batch():
     run = lambda ang: simulate(STRUCT, model, HarmonicWind.vertical_gust(5.0, ang, 0.9),  # noqa: E731
                                dt=0.01, n_steps=300)
     batch = jax.vmap(run)(jnp.array([2.0, 12.0]))
-    assert [int(s) for s in batch.status] == [SUCCESS, OUT_OF_RANGE]
+    assert list(status_name(batch.status)) == ["successful", "out_of_range"]
+    assert np.asarray(batch.status == RESULTS.out_of_range).tolist() == [False, True]
     assert np.all(np.isfinite(np.asarray(batch.q)))
     np.testing.assert_allclose(batch.q[0], run(2.0).q, rtol=1e-12, atol=1e-15)
+
+
+def test_throw_raises_on_failure_and_passes_success_through():
+    # The diverging LQS run of test_divergence_reported_as_status_without_nan: with throw=True it raises
+    # an error naming the failure; a successful run is returned unchanged with throw=True.
+    model = LinearQuasiSteady(COEFFS, B, RHO, alpha0=0.0, aero_centre=(0.0, 0.25, 2.0))
+    with pytest.raises(eqx.EquinoxRuntimeError, match="divergence limit"):
+        simulate(STRUCT, model, SteadyWind(15.0), dt=0.01, n_steps=4000, eta0=jnp.array([0.0, 0.0, 0.01]), throw=True)
+    ok = simulate(STRUCT, NoAerodynamicForces(), SteadyWind(0.0), dt=0.01, n_steps=50, eta0=jnp.array([0.01, 0, 0]),
+                  throw=True)
+    assert status_name(ok.status) == "successful"
+    # forced motion: a 12° gust leaves a ±5° table -> out_of_range, raised with throw=True
+    a = np.linspace(-5.0, 5.0, 11)
+    table = TabulatedStaticCoefficients.from_degrees(a, 0.9 + 0 * a, 0.07 * a, 0.017 * a)
+    motion = HarmonicMotion(0.9, jnp.zeros(3))
+    run = lambda ang, throw: simulate_forced(QuasiSteady(table, B, RHO), motion,  # noqa: E731
+                                             HarmonicWind.vertical_gust(5.0, ang, 0.9), dt=0.01, n_steps=300,
+                                             throw=throw)
+    assert status_name(run(2.0, False).status) == "successful"
+    assert status_name(run(12.0, False).status) == "out_of_range"
+    with pytest.raises(eqx.EquinoxRuntimeError, match="domain"):
+        run(12.0, True)

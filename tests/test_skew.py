@@ -51,8 +51,8 @@ def _samples(n=5, seed=0, v=True, motion=True):
     r = np.random.default_rng(seed)
     kin = Kinematics(jnp.asarray(r.normal(size=(n, 3)) * [0.1, 0.1, 0.02] * motion),
                      jnp.asarray(r.normal(size=(n, 3)) * [0.5, 0.5, 0.02] * motion), jnp.zeros((n, 3)))
-    wind = WindSample(jnp.full(n, 30.0), jnp.asarray(r.normal(size=n) * 4), jnp.asarray(r.normal(size=n) * 3 * v),
-                      jnp.asarray(r.normal(size=n) * 2))
+    wind = WindSample.frozen(jnp.full(n, 30.0), jnp.asarray(r.normal(size=n) * 4),
+                             jnp.asarray(r.normal(size=n) * 3 * v), jnp.asarray(r.normal(size=n) * 2))
     return kin, wind
 
 
@@ -98,7 +98,8 @@ def test_3d_with_2d_equivalent_coefficients_is_the_2d_approach(linear):
     for beta in (0.0, 0.5, 1.3, 2.4, -1.0):
         m3 = Skew3D(TwoDSkewCoefficients(NORMAL), B_DECK, beta_rad=beta, aero_centre=0.25, linear=linear)
         m2 = Skew2D(NORMAL, B_DECK, beta_rad=beta, aero_centre=0.25, linear=linear)
-        np.testing.assert_allclose(m3.loads(None, kin, wind), m2.loads(None, kin, wind), rtol=1e-10, atol=1e-8)
+        np.testing.assert_allclose(m3.loads(None, 0.0, kin, wind), m2.loads(None, 0.0, kin, wind),
+                                   rtol=1e-10, atol=1e-8)
 
 
 def test_3d_with_cosine_coefficients_is_the_cosine_rule():
@@ -106,7 +107,8 @@ def test_3d_with_cosine_coefficients_is_the_cosine_rule():
     for beta in (0.0, 0.5, 1.3, 2.4, -2.9):
         m3 = Skew3D(CosineRuleSkewCoefficients(NORMAL), B_DECK, beta_rad=beta)
         mc = SkewCosineRule(NORMAL, B_DECK, beta_rad=beta)
-        np.testing.assert_allclose(m3.loads(None, kin, wind), mc.loads(None, kin, wind), rtol=1e-10, atol=1e-8)
+        np.testing.assert_allclose(m3.loads(None, 0.0, kin, wind), mc.loads(None, 0.0, kin, wind),
+                                   rtol=1e-10, atol=1e-8)
 
 
 def test_3d_reduces_to_2d_at_zero_yaw(coef):
@@ -115,12 +117,12 @@ def test_3d_reduces_to_2d_at_zero_yaw(coef):
     kin, wind = _samples(v=False)
     m3 = make_skew_model("3D", coef, B_DECK, aero_centre=0.25)
     m2 = make_skew_model("2D", coef, B_DECK, aero_centre=0.25)
-    l3, l2 = m3.loads(None, kin, wind), m2.loads(None, kin, wind)
+    l3, l2 = m3.loads(None, 0.0, kin, wind), m2.loads(None, 0.0, kin, wind)
     np.testing.assert_allclose(l3, l2, rtol=1e-10, atol=1e-7)
     # linearised with lateral turbulence too: ∂C/∂β(0, θ) = 0 (Table 2 No. 8) ⇒ y, z, rx agree
     kin, wind = _samples(seed=2)
-    l3 = make_skew_model("3D", coef, B_DECK, linear=True).loads(None, kin, wind)
-    l2 = make_skew_model("2D", coef, B_DECK, linear=True).loads(None, kin, wind)
+    l3 = make_skew_model("3D", coef, B_DECK, linear=True).loads(None, 0.0, kin, wind)
+    l2 = make_skew_model("2D", coef, B_DECK, linear=True).loads(None, 0.0, kin, wind)
     np.testing.assert_allclose(l3[:, 1:4], l2[:, 1:4], rtol=1e-9, atol=1e-7)
 
 
@@ -129,12 +131,12 @@ def test_2d_equals_cosine_rule_at_zero_inclination_and_differs_by_theory_in_w():
     # linearised lift differs by the factor 1/cos β (δθ_yz = w/(U cos β) vs δθ = w/U): theory.
     r = np.random.default_rng(3)
     kin = Kinematics.still((4,))
-    wind = WindSample(jnp.full(4, 30.0), jnp.asarray(r.normal(size=4) * 3), jnp.zeros(4), jnp.zeros(4))
+    wind = WindSample.frozen(jnp.full(4, 30.0), jnp.asarray(r.normal(size=4) * 3), jnp.zeros(4), jnp.zeros(4))
     for beta in (0.9, 2.2):
         m2 = Skew2D(NORMAL, B_DECK, beta_rad=beta)
         mc = SkewCosineRule(NORMAL, B_DECK, beta_rad=beta)
-        l2 = m2.loads(None, kin, wind)
-        np.testing.assert_allclose(l2, mc.loads(None, kin, wind), rtol=1e-12, atol=1e-9)
+        l2 = m2.loads(None, 0.0, kin, wind)
+        np.testing.assert_allclose(l2, mc.loads(None, 0.0, kin, wind), rtol=1e-12, atol=1e-9)
         (lin2, _), (linc, _) = linearise_skew(m2, 30.0), linearise_skew(mc, 30.0)
         np.testing.assert_allclose(lin2.buffeting[1, 2] * abs(math.cos(beta)), linc.buffeting[1, 2], rtol=1e-10)
         np.testing.assert_allclose(lin2.buffeting[:, 0], linc.buffeting[:, 0], rtol=1e-10, atol=1e-9)
@@ -153,8 +155,8 @@ def test_linear_3d_equals_closed_form(coef):
         errs = []
         for eps in (1e-2, 5e-3):
             k = Kinematics(kin.q * eps, kin.qdot * eps, kin.qddot)
-            w = WindSample(wind.U, wind.u * eps, wind.v * eps, wind.w * eps)
-            errs.append(float(jnp.max(jnp.abs(mn.loads(None, k, w) - m.loads(None, k, w)))))
+            w = WindSample.frozen(wind.U, wind.u * eps, wind.v * eps, wind.w * eps)
+            errs.append(float(jnp.max(jnp.abs(mn.loads(None, 0.0, k, w) - m.loads(None, 0.0, k, w)))))
         assert 3.0 < errs[0] / errs[1] < 5.0
 
 
@@ -173,23 +175,23 @@ def test_2d_at_zero_yaw_equals_the_2d_quasi_steady_model():
     kin, wind = _samples(seed=5, v=False)
     qs = QuasiSteady(static, B_DECK, rho=1.25, aero_centre=(0.25, 0.25, 0.25))
     sk = Skew2D(Body(NORMAL.functions), B_DECK, rho=1.25, aero_centre=0.25)
-    np.testing.assert_allclose(sk.forces(None, kin, wind), qs.forces(None, kin, wind), rtol=1e-10, atol=1e-8)
+    np.testing.assert_allclose(sk.forces(None, 0.0, kin, wind), qs.forces(None, 0.0, kin, wind), rtol=1e-10, atol=1e-8)
 
 
 def test_2d_plus_1d_axial_force(coef):
     # 2D+1D adds f_x = −½ρB C_x(90°,0°) U_x|U_x| (U_x = −U sin β): at β = 90°, θ = 0 the whole load is
     # f_x = ½ρU²B C_x(90°, 0°), equal to the 3D value there (same coefficients).
-    kin, wind = Kinematics.still(()), WindSample(jnp.asarray(30.0), 0.0, 0.0, 0.0)
+    kin, wind = Kinematics.still(()), WindSample.frozen(jnp.asarray(30.0), 0.0, 0.0, 0.0)
     m = make_skew_model("2D+1D", coef, B_DECK, beta_rad=H)
-    l = m.loads(None, kin, wind)
+    l = m.loads(None, 0.0, kin, wind)
     cx90 = float(coef(H, 0.0)[0])
     assert cx90 < 0
     np.testing.assert_allclose(l[0], 0.5 * 1.25 * 30.0**2 * B_DECK * cx90, rtol=1e-12)
     np.testing.assert_allclose(l[1:], 0.0, atol=1e-9)
-    np.testing.assert_allclose(make_skew_model("3D", coef, B_DECK, beta_rad=H).loads(None, kin, wind)[0], l[0],
+    np.testing.assert_allclose(make_skew_model("3D", coef, B_DECK, beta_rad=H).loads(None, 0.0, kin, wind)[0], l[0],
                                rtol=1e-10)
     # odd in β: the axial force reverses for β = −90°
-    l_neg = make_skew_model("2D+1D", coef, B_DECK, beta_rad=-H).loads(None, kin, wind)
+    l_neg = make_skew_model("2D+1D", coef, B_DECK, beta_rad=-H).loads(None, 0.0, kin, wind)
     np.testing.assert_allclose(l_neg[0], -l[0], rtol=1e-12)
 
 
@@ -202,7 +204,7 @@ def test_section_forces_mapping_and_simulator(coef):
 
     m = Skew3D(coef, B_DECK, beta_rad=0.6, linear=True)
     kin, wind = _samples(seed=6)
-    l, f = m.loads(None, kin, wind), m.forces(None, kin, wind)
+    l, f = m.loads(None, 0.0, kin, wind), m.forces(None, 0.0, kin, wind)
     np.testing.assert_allclose(f, jnp.stack([l[:, 1], l[:, 2], -l[:, 3]], axis=-1))
     s = section_model([2.0e4, 2.0e4], 2.0e6, [0.3, 0.25, 0.5], 0.6)
     res = simulate(s, m, SteadyWind(20.0), dt=0.1, n_steps=400, save_every=400)

@@ -21,6 +21,7 @@ import scipy.optimize
 import scipy.special
 
 from jaxaero import flutter as fl
+from jaxaero._results import RESULTS
 from jaxaero.io import load_case, read_csv_columns
 
 jax.config.update("jax_enable_x64", True)
@@ -99,7 +100,7 @@ def test_a2_changes_sign_where_documented(case):
 
 def test_flutter_point_is_torsional_and_independently_a_root(case, table_result):
     r = table_result[1]
-    assert int(r.status) == fl.FLUTTER
+    assert r.status == RESULTS.successful
     assert abs(float(r.U_cr) - U_CR) < 0.01            # calibration target
     assert float(fl.torsional_participation(case.structure, r)) > 0.95
     # independent: root of the 2×2 complex flutter determinant in plain numpy, FDs by SciPy's
@@ -140,7 +141,7 @@ def test_lu_rfa_fit_reproduces_table_and_flutter(case, table_result):
     assert err[sel, 2, 1].max() < 0.01 and err[sel, 2, 2].max() < 0.01
     model = case.force_model()
     assert type(model).__name__ == "LinearUnsteady" and model.rfa.n_lags == 3
-    r = fl.flutter_speed(model.flutter_system(case.structure), 40.0)
+    r = fl.flutter_speed(fl.LinearModelSystem(case.structure, model), 40.0)
     assert abs(float(r.U_cr) / float(table_result[1].U_cr) - 1) < 0.005      # measured 0.03 %
 
 
@@ -160,12 +161,12 @@ def _peak_growth(t, x, t0):
 def test_time_domain_growth_equals_state_space_eigenvalue(case, table_result, ratio):
     U = ratio * float(table_result[1].U_cr)
     model = case.force_model()
-    A = np.asarray(model.flutter_system(case.structure).state_matrix(U))
+    A = np.asarray(fl.LinearModelSystem(case.structure, model).state_matrix(U))
     lam = np.linalg.eigvals(A)
     lam = lam[np.imag(lam) > 2.0]           # the torsional branch (≈ 3.5 rad/s; heave ≈ 1.7 rad/s)
     re = float(np.real(lam[np.argmax(np.real(lam))]))
     res = case.run(model=model, U=U, duration=80.0, dt=0.02, eta0=np.array([0.0, 0.01]))
-    assert int(res.status) == 0
+    assert res.status == RESULTS.successful
     th = np.asarray(res.q)[:, 0, 2]
     g = _peak_growth(np.asarray(res.t), th, 15.0)   # after the heave transient
     assert (g > 0) == (ratio > 1) and (re > 0) == (ratio > 1)
@@ -212,7 +213,7 @@ def test_cli_flutter_and_default_simulate(capsys, tmp_path):
 
     assert main(["flutter", "tacoma-mataich2025", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["status"] == "flutter" and abs(out["U_cr"] - U_CR) < 0.01   # tabulated-FD root
+    assert out["status"] == "successful" and abs(out["U_cr"] - U_CR) < 0.01   # tabulated-FD root
     # default run: LU at 15 m/s (≈ 0.8 U_cr) from a 0.02 rad twist (case file) — bounded and decaying
     csv = tmp_path / "run.csv"
     assert main(["simulate", "tacoma-mataich2025", "--out", str(csv), "--json"]) == 0
@@ -229,14 +230,19 @@ def test_lu_lag_states_are_kept_by_the_state_space_and_buffeting_routes(case, ca
     import json
 
     from jaxaero.aero.rational import RationalFlutterDerivatives
-    from jaxaero.buffeting import BuffetingAerodynamics, FlutterDerivativeSelfExcited
+    from jaxaero.buffeting import BuffetingAerodynamics, FlutterDerivativeSelfExcited, StateSpaceSelfExcited
     from jaxaero.cli import main
 
     assert main(["flutter", "tacoma-mataich2025", "--method", "state-space", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["status"] == "flutter" and abs(out["U_cr"] / U_CR - 1) < 5e-3
+    assert out["status"] == "successful" and abs(out["U_cr"] / U_CR - 1) < 5e-3
     lu = case.force_model("LU")
     with pytest.raises(ValueError, match="lag states"):
         fl.QuasiSteadySystem(case.structure, lu)
     se = BuffetingAerodynamics(lu, case.B).self_excited
-    assert isinstance(se, FlutterDerivativeSelfExcited) and isinstance(se.derivatives, RationalFlutterDerivatives)
+    assert isinstance(se, StateSpaceSelfExcited)  # the LU realisation, lag states included
+    # its section matrix is exactly the flutter derivatives of the RFA (Roger form, same rational function)
+    fd_route = FlutterDerivativeSelfExcited(RationalFlutterDerivatives(lu.rfa), lu.B, lu.rho)
+    f = np.linspace(0.05, 1.0, 7)
+    ref = np.asarray(fd_route.section_matrix(f, 5.0))
+    np.testing.assert_allclose(np.asarray(se.section_matrix(f, 5.0)), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())

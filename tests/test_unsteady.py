@@ -10,8 +10,6 @@ import functools
 import math
 
 import equinox as eqx
-
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -88,7 +86,8 @@ def test_forced_harmonic_equals_fd_forces_within_fit_error():
         F_fd = 0.5 * RHO * U**2 * SD * ((K**2 * (S_ + 1j * D_)) @ (TM * qc))
         F_rfa = 0.5 * RHO * U**2 * SD * (np.asarray(rfa(1j * K)) @ (TM * qc))
         fit_err = np.abs(F_rfa - F_fd)[1:]
-        # the realisation reproduces its own RFA (time-integration error and the decaying start-up transient, measured ≤ 8e-5) ...
+        # the realisation reproduces its own RFA (time-integration error and the decaying start-up transient,
+        # measured ≤ 8e-5) ...
         assert np.all(np.abs(Fc - F_rfa)[1:] <= 2e-4 * np.abs(F_rfa)[1:])
         # ... hence the FD-defined forces (amplitude and phase) within the RFA fit error
         assert np.all(np.abs(Fc - F_fd)[1:] <= fit_err + 2e-4 * np.abs(F_fd)[1:])
@@ -118,7 +117,7 @@ def test_low_frequency_limit_is_lqs_with_matching_centres():
 @pytest.fixture(scope="module")
 def lu_flutter():
     model = LinearUnsteady(fitted_rfa(), B, RHO)
-    return model, fl.flutter_speed(model.flutter_system(iabse_structure()), 120.0)
+    return model, fl.flutter_speed(fl.LinearModelSystem(iabse_structure(), model), 120.0)
 
 
 def test_lu_flutter_matches_tabulated_fd_route(lu_flutter):
@@ -128,7 +127,7 @@ def test_lu_flutter_matches_tabulated_fd_route(lu_flutter):
     KTAB = np.geomspace(0.08, 12.0, 48)
     tab = TabulatedFlutterDerivatives(KTAB, np.asarray(FlatPlateDerivatives()(KTAB)))
     r_tab = fl.flutter_speed(fl.DerivativeSystem(iabse_structure(), tab, B, RHO), 120.0)
-    assert int(r.status) == fl.FLUTTER
+    assert r.message() == "success"
     assert abs(float(r.U_cr) / float(r_tab.U_cr) - 1) < 0.01
     assert abs(float(r.U_cr) / U_REF - 1) < 0.01
 
@@ -138,7 +137,7 @@ def test_coupled_growth_rate_matches_state_space_eigenvalues(lu_flutter):
     model, r = lu_flutter
     U = 1.1 * float(r.U_cr)
     st = iabse_structure()
-    lam = np.linalg.eigvals(np.asarray(model.flutter_system(st).state_matrix(U)))
+    lam = np.linalg.eigvals(np.asarray(fl.LinearModelSystem(st, model).state_matrix(U)))
     osc = lam[np.abs(lam.imag) > 0.1]
     sigma = osc.real.max()
     assert sigma > 0
@@ -185,8 +184,10 @@ def _wind_record(U=30.0, dt=0.05, n=3000, seed=3):
     rng = np.random.default_rng(seed)
     t = np.arange(n) * dt
     f = np.linspace(0.01, 1.0, 60)
-    u = sum(a * np.sin(2 * np.pi * fk * t + ph) for fk, a, ph in zip(f, 0.5 / np.sqrt(1 + 20 * f), rng.uniform(0, 6.3, 60)))
-    w = sum(a * np.sin(2 * np.pi * fk * t + ph) for fk, a, ph in zip(f, 0.3 / np.sqrt(1 + 20 * f), rng.uniform(0, 6.3, 60)))
+    u = sum(a * np.sin(2 * np.pi * fk * t + ph)
+            for fk, a, ph in zip(f, 0.5 / np.sqrt(1 + 20 * f), rng.uniform(0, 6.3, 60)))
+    w = sum(a * np.sin(2 * np.pi * fk * t + ph)
+            for fk, a, ph in zip(f, 0.3 / np.sqrt(1 + 20 * f), rng.uniform(0, 6.3, 60)))
     ramp = np.clip(t / 10.0, 0, 1) ** 2  # record starts from still air: both routes then share the past
     return t, u * ramp, w * ramp
 
@@ -215,7 +216,8 @@ def test_fft_admittance_matches_rfa_admittance():
         assert np.sqrt(np.mean((b1[sel, j] - b2[sel, j]) ** 2)) < 0.005 * rms
     # invariant (linearity): unit admittance through the FFT route is the quasi-steady Bw·(u, v, w)
     Fq = np.asarray(fft_buffeting_forces(u, w, dt, U, B, Bw, lambda p: jnp.ones(p.shape + (3, 3)) + 0j))
-    assert np.allclose(Fq, u[:, None] * np.asarray(Bw)[:, 0] + w[:, None] * np.asarray(Bw)[:, 2], atol=1e-9 * np.abs(Fq).max())
+    assert np.allclose(Fq, u[:, None] * np.asarray(Bw)[:, 0] + w[:, None] * np.asarray(Bw)[:, 2],
+                       atol=1e-9 * np.abs(Fq).max())
     # zero padding: the record starts from still air, so the padded (linear) convolution agrees with the
     # RFA states from t = 0 (measured 0.02 % RMS in the first 15 s); without padding the circular
     # convolution wraps the record's end onto its start (measured ≈ 5 %)
@@ -234,7 +236,8 @@ def test_fft_admittance_bad_input():
     with pytest.raises(ValueError, match="causal"):
         # a pure time advance e^{+pτ0} (τ0 = 5 chords) is Hermitian but anticipates the input
         fft_buffeting_forces(np.r_[np.zeros(32), np.ones(32)], u, 0.1, 30.0, B, Bw,
-                             lambda p: jnp.exp(5.0 * p)[..., None, None] * jnp.ones((3, 3)), causality_tol=0.05)
+                             lambda p: jnp.broadcast_to(jnp.exp(5.0 * p)[..., None, None], p.shape + (3, 3)),
+                             causality_tol=0.05)
     with pytest.raises(ValueError, match="non-finite"):
         fft_buffeting_forces(np.full(64, np.nan), u, 0.1, 30.0, B, Bw, ADM)
     with pytest.raises(ValueError, match="not both"):
@@ -303,14 +306,14 @@ def test_mqs_secant_and_least_squares():
     from jaxaero.forces.base import Kinematics, WindSample
 
     kin = Kinematics(jnp.array([0.1, 0.2, 0.01]), jnp.array([0.3, -0.2, 0.05]), jnp.zeros(3))
-    wnd = WindSample(jnp.asarray(40.0), jnp.asarray(0.0), jnp.asarray(0.0), jnp.asarray(0.0))
-    F_lqs = np.asarray(lqs.forces(None, kin, wnd)) - np.asarray(lqs.forces(None, Kinematics.still(), wnd))
-    assert np.allclose(np.asarray(ls.forces(None, kin, wnd)), F_lqs, rtol=1e-9, atol=1e-6)
+    wnd = WindSample.frozen(jnp.asarray(40.0), jnp.asarray(0.0), jnp.asarray(0.0), jnp.asarray(0.0))
+    F_lqs = np.asarray(lqs.forces(None, 0.0, kin, wnd)) - np.asarray(lqs.forces(None, 0.0, Kinematics.still(), wnd))
+    assert np.allclose(np.asarray(ls.forces(None, 0.0, kin, wnd)), F_lqs, rtol=1e-9, atol=1e-6)
 
 
 def test_time_domain_mbm_matches_flutter_module_mode_wise_matrix():
     # independent: the flutter module's mode-wise (MBM) state matrix at the still-air frequencies
-    from jaxaero.forces.unsteady import mode_by_mode
+    from jaxaero.flutter import mode_by_mode
 
     st = iabse_structure()
     KTAB = np.geomspace(0.08, 12.0, 48)
@@ -321,7 +324,7 @@ def test_time_domain_mbm_matches_flutter_module_mode_wise_matrix():
         U = 60.0
         mbm = mode_by_mode(tab, U, (FZ, FZ, FT), B, RHO, coupled=coupled)
         A_td = np.asarray(fl.RationalSystem(st, mbm.rfa(), B, RHO).state_matrix(U))
-        A_ref = np.asarray(fl._mode_wise_state_matrix(dsys, U, jnp.asarray(om), coupled))
+        A_ref = np.asarray(dsys.mode_wise_state_matrix(U, jnp.asarray(om), coupled))
         lam_td = np.sort_complex(np.linalg.eigvals(A_td))
         lam_ref = np.sort_complex(np.linalg.eigvals(A_ref))
         assert np.allclose(lam_td, lam_ref, rtol=1e-9)

@@ -193,7 +193,8 @@ def test_vmap_over_keys_and_speeds_and_timeseries_output():
     Us = jnp.array([20.0, 35.0])
     batched = eqx.filter_jit(jax.vmap(lambda k, U: g.sample_array(k, U)))(keys, Us)
     for i in range(2):
-        np.testing.assert_allclose(np.asarray(batched[i]), np.asarray(_sample(g, keys[i], Us[i])), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(batched[i]), np.asarray(_sample(g, keys[i], Us[i])),
+                                   rtol=1e-12, atol=1e-12)
     wind = g.sample(keys[0], 20.0)
     assert isinstance(wind, TimeSeriesWind) and wind.u.shape == (g.n_samples, 2)
     s = wind.evaluate(3 * g.dt)
@@ -205,7 +206,9 @@ class _StretchedExponential(AbstractCoherence):
 
     def __call__(self, f, U, separation):
         d = jnp.sqrt(jnp.sum(jnp.asarray(separation) ** 2, axis=-1) + 1e-300)
-        return jnp.exp(-((10.0 * jnp.abs(f) * d / U) ** 3))[..., None] * jnp.ones(3)
+        f, d = jnp.broadcast_arrays(jnp.abs(f), d)  # explicit broadcasting (strict rank promotion in tests)
+        c = jnp.exp(-((10.0 * f * d / U) ** 3))
+        return jnp.broadcast_to(c[..., None], c.shape + (3,))
 
 
 def test_non_positive_definite_cross_spectrum_is_factorised_robustly():

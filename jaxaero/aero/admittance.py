@@ -15,21 +15,11 @@ import math
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, ArrayLike, Complex, Float
 
-from jaxaero.aero.special import (
-    as_float_array,
-    _bessel01,
-    check_bc_type,
-    check_grid,
-    check_policy,
-    check_positive,
-    check_same_length,
-    concrete_or_none,
-    cubic_spline_eval,
-    fmt_value,
-)
+from jaxaero._validate import ArrayInput, as_float_array, check_grid, check_positive, check_same_length, check_table
+from jaxaero.aero._bessel import bessel01
+from jaxaero.aero._spline import check_bc_type, check_extrapolation, cubic_spline_eval
 
 __all__ = [
     "sears",
@@ -48,27 +38,28 @@ def sears(k: ArrayLike) -> Complex[Array, "*shape"]:
     ``|S|^2 ~ 1/(2 pi k)`` for large k.  Concrete ``k <= 0``/NaN -> ``ValueError``; traced ->
     ``eqx.error_if``.
     """
-    k = check_positive(as_float_array(k), "k (Sears reduced frequency)")
+    k = check_positive("k (Sears reduced frequency)", as_float_array(k), traced="error")
     return _sears(k)
 
 
 @jax.jit
 def _sears(k):
-    j0, j1, y0, y1 = _bessel01(k)
+    j0, j1, y0, y1 = bessel01(k)
     # H0 - i H1 = (J0 - i Y0) - i (J1 - i Y1) = (J0 - Y1) - i (Y0 + J1)
-    den = jax.lax.complex(j0 - y1, -(y0 + j1)) * (0.5 * math.pi * k)
+    s = 0.5 * math.pi * k
+    den = jax.lax.complex((j0 - y1) * s, -(y0 + j1) * s)
     return 1.0 / den
 
 
 def sears_squared(k: ArrayLike) -> Float[Array, "*shape"]:
     """``|S(k)|^2`` (real), ``k = omega b / U > 0``."""
-    k = check_positive(as_float_array(k), "k (Sears reduced frequency)")
+    k = check_positive("k (Sears reduced frequency)", as_float_array(k), traced="error")
     return _sears_squared(k)
 
 
 @jax.jit
 def _sears_squared(k):
-    j0, j1, y0, y1 = _bessel01(k)
+    j0, j1, y0, y1 = bessel01(k)
     return 4.0 / ((math.pi * k) ** 2 * ((j0 - y1) ** 2 + (y0 + j1) ** 2))
 
 
@@ -119,7 +110,7 @@ class TabulatedAdmittance(eqx.Module):
             components u, w).  Real and imaginary parts are interpolated separately with the same
             C^2 spline.
         extrapolation: ``"error"`` (default), ``"clamp"`` or ``"linear"`` (see
-            ``jaxaero.aero.special.EXTRAPOLATION_POLICIES``).
+            ``jaxaero.aero.EXTRAPOLATION_POLICIES``).
         bc_type: ``"not-a-knot"`` (default) or ``"natural"``.
 
     ``__call__(K)`` returns complex ``K.shape + (n_forces, n_components)``.
@@ -132,8 +123,8 @@ class TabulatedAdmittance(eqx.Module):
 
     def __init__(
         self,
-        K: ArrayLike,
-        values: ArrayLike,
+        K: ArrayInput,
+        values: ArrayInput,
         extrapolation: str = "error",
         bc_type: str = "not-a-knot",
     ):
@@ -146,26 +137,21 @@ class TabulatedAdmittance(eqx.Module):
         self.bc_type = bc_type
 
     def __check_init__(self):
-        check_policy(self.extrapolation)
+        check_extrapolation(self.extrapolation)
         check_bc_type(self.bc_type)
-        check_grid(self.K, "K")
-        Kc = concrete_or_none(self.K)
-        if Kc is not None and Kc[0] <= 0:
-            raise ValueError(f"K must be > 0 (reduced frequency B omega/U); K[0] = {fmt_value(Kc[0])}.")
-        vc = concrete_or_none(self.values)
-        if vc is not None:
-            if vc.ndim != 3:
-                raise ValueError(
-                    f"values must have shape (nK, n_forces, n_components); got {tuple(vc.shape)}."
-                )
-            bad = ~np.isfinite(vc)
-            if np.any(bad):
-                idx = tuple(int(i) for i in np.argwhere(bad)[0])
-                raise ValueError(
-                    f"values[{', '.join(map(str, idx))}] (force {idx[1]}, component {idx[2]} at "
-                    f"K index {idx[0]}) is not finite: {fmt_value(vc[idx])}."
-                )
-        check_same_length(self.K, self.values, "K", "values")
+        check_grid("K", self.K)
+        check_positive("K", self.K)
+        if self.values.ndim != 3:
+            raise ValueError(
+                f"values must have shape (nK, n_forces, n_components); got {tuple(self.values.shape)}."
+            )
+        check_table(
+            "values",
+            self.values,
+            (None, None),
+            describe=lambda idx: f"force {idx[1]}, component {idx[2]} at K index {idx[0]}",
+        )
+        check_same_length("values", self.values, "K", self.K)
 
     def __call__(self, K: ArrayLike) -> Complex[Array, "*shape nf nc"]:
         ri = jnp.stack([jnp.real(self.values), jnp.imag(self.values)], axis=-1)

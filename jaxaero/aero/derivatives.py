@@ -17,20 +17,26 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from jaxaero.aero.special import (
+from jaxaero._validate import (
+    ArrayInput,
     as_float_array,
-    check_bc_type,
+    check_choice,
     check_grid,
-    check_policy,
     check_positive,
     check_same_length,
-    check_table_values,
+    check_table,
     concrete_or_none,
-    cubic_spline_eval,
-    fmt_value,
-    _theodorsen_FG,
 )
-from jaxaero.conventions import check_convention, fd_names, from_canonical, to_canonical
+from jaxaero.aero._spline import check_bc_type, check_extrapolation, cubic_spline_eval
+from jaxaero.aero.theodorsen import theodorsen_FG_unchecked
+from jaxaero.conventions import (
+    K_to_vstar,
+    check_convention,
+    fd_names,
+    from_canonical,
+    to_canonical,
+    vstar_to_K,
+)
 
 __all__ = [
     "AbstractFlutterDerivatives",
@@ -66,13 +72,13 @@ def flat_plate_derivatives_simiu(K: ArrayLike) -> Float[Array, "*shape 3 6"]:
 
     ``P*`` and ``H5, H6, A5, A6`` are zero (no drag, no lateral coupling for a flat plate).
     """
-    K = check_positive(as_float_array(K), "K (reduced frequency)")
+    K = check_positive("K (reduced frequency)", as_float_array(K), traced="error")
     return _flat_plate_simiu(K)
 
 
 @jax.jit
 def _flat_plate_simiu(K):
-    F, G = _theodorsen_FG(0.5 * K)
+    F, G = theodorsen_FG_unchecked(0.5 * K)
     pi = math.pi
     zero = jnp.zeros_like(K)
     H = [
@@ -103,7 +109,7 @@ class FlatPlateDerivatives(AbstractFlutterDerivatives):
     """
 
     def __call__(self, K: ArrayLike) -> Float[Array, "*shape 3 6"]:
-        K = check_positive(as_float_array(K), "K (reduced frequency)")
+        K = check_positive("K (reduced frequency)", as_float_array(K), traced="error")
         return _flat_plate_up(K)
 
 
@@ -135,8 +141,8 @@ class TabulatedFlutterDerivatives(AbstractFlutterDerivatives):
 
     def __init__(
         self,
-        K: ArrayLike,
-        values: ArrayLike,
+        K: ArrayInput,
+        values: ArrayInput,
         extrapolation: str = "error",
         bc_type: str = "not-a-knot",
     ):
@@ -146,26 +152,24 @@ class TabulatedFlutterDerivatives(AbstractFlutterDerivatives):
         self.bc_type = bc_type
 
     def __check_init__(self):
-        check_policy(self.extrapolation)
+        check_extrapolation(self.extrapolation)
         check_bc_type(self.bc_type)
-        check_grid(self.K, "K")
-        Kc = concrete_or_none(self.K)
-        if Kc is not None and Kc[0] <= 0:
-            raise ValueError(f"K must be > 0 (reduced frequency B omega/U); K[0] = {fmt_value(Kc[0])}.")
+        check_grid("K", self.K)
+        check_positive("K", self.K)
         names = fd_names("scanlan-up")
-        check_table_values(
-            self.values,
+        check_table(
             "values",
+            self.values,
             (3, 6),
-            lambda idx: f"row {idx[1]}, {names[6 * idx[1] + idx[2]]} at K index {idx[0]}",
+            describe=lambda idx: f"row {idx[1]}, {names[6 * idx[1] + idx[2]]} at K index {idx[0]}",
         )
-        check_same_length(self.K, self.values, "K", "values")
+        check_same_length("values", self.values, "K", self.K)
 
     @classmethod
     def from_table(
         cls,
-        x: ArrayLike,
-        values: ArrayLike,
+        x: ArrayInput,
+        values: ArrayInput,
         convention: str,
         x_kind: str | None = None,
         extrapolation: str = "error",
@@ -188,15 +192,13 @@ class TabulatedFlutterDerivatives(AbstractFlutterDerivatives):
         check_convention(convention)
         if x_kind is None:
             x_kind = "vstar" if convention == "zasso" else "K"
-        if x_kind not in ("K", "vstar"):
-            raise ValueError(f"x_kind={x_kind!r} is not valid; valid: 'K', 'vstar'.")
+        check_choice("x_kind", x_kind, ("K", "vstar"), what="abscissa kind")
         x = as_float_array(x)
         values = as_float_array(values)
         if values.ndim != 3 or values.shape[1:] != (3, 6):
             raise ValueError(f"values must have shape (n, 3, 6); got {tuple(values.shape)}.")
         if x_kind == "vstar":
-            x = check_positive(x, "vstar")
-            K = 2.0 * math.pi / x
+            K = vstar_to_K(check_positive("vstar", x, traced="error"))
         else:
             K = x
         canon = to_canonical(values, K, convention)
@@ -234,8 +236,7 @@ class TabulatedFlutterDerivatives(AbstractFlutterDerivatives):
     def to_table(self, convention: str = "scanlan-up", x_kind: str = "K"):
         """``(x, values)`` of the knots in another convention/abscissa (inverse of ``from_table``)."""
         vals = from_canonical(self.values, self.K, convention)
+        check_choice("x_kind", x_kind, ("K", "vstar"), what="abscissa kind")
         if x_kind == "K":
             return self.K, vals
-        if x_kind == "vstar":
-            return (2.0 * math.pi / self.K)[::-1], vals[::-1]
-        raise ValueError(f"x_kind={x_kind!r} is not valid; valid: 'K', 'vstar'.")
+        return K_to_vstar(self.K)[::-1], vals[::-1]

@@ -27,11 +27,14 @@ from __future__ import annotations
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, ArrayLike, Complex, Float
 
+from jaxaero._validate import ArrayInput, check_finite, check_positive
 from jaxaero.aero.derivatives import AbstractFlutterDerivatives
+from jaxaero.aero.theodorsen import theodorsen
 
 __all__ = [
     "AdmittanceRFA",
@@ -44,6 +47,8 @@ __all__ = [
     "flat_plate_jones",
     "flat_plate_rational",
     "matrices_to_fd",
+    "rational_basis",
+    "solve_rational_coefficients",
 ]
 
 #: R.T. Jones' two-lag approximation C(k) ≈ 1 − 0.165 ik/(ik + 0.0455) − 0.335 ik/(ik + 0.3)
@@ -55,14 +60,14 @@ _STIFF_IDX = np.array([[4, 6, 3], [6, 4, 3], [6, 4, 3]]) - 1
 _DAMP_IDX = np.array([[1, 5, 2], [5, 1, 2], [5, 1, 2]]) - 1
 
 
-def fd_to_matrices(fd: Float[Array, "*s 3 6"]) -> tuple[Array, Array]:
+def fd_to_matrices(fd: Float[ArrayLike, "*s 3 6"]) -> tuple[Array, Array]:
     """Scanlan-up FDs (..., 3, 6) → (S_FD, D_FD), each (..., 3, 3) with columns (y, z, θ)."""
     fd = jnp.asarray(fd)
     rows = np.arange(3)[:, None]
     return fd[..., rows, _STIFF_IDX], fd[..., rows, _DAMP_IDX]
 
 
-def matrices_to_fd(stiff: Float[Array, "*s 3 3"], damp: Float[Array, "*s 3 3"]) -> Array:
+def matrices_to_fd(stiff: Float[ArrayLike, "*s 3 3"], damp: Float[ArrayLike, "*s 3 3"]) -> Array:
     """Inverse of :func:`fd_to_matrices`: (S_FD, D_FD) → scanlan-up FDs (..., 3, 6)."""
     stiff = jnp.asarray(stiff)
     damp = jnp.asarray(damp)
@@ -84,13 +89,11 @@ class RationalFunctionApproximation(eqx.Module):
     A: Float[Array, "k 3 3"]
     d: Float[Array, " lags"]
 
-    def __init__(self, A: ArrayLike, d: ArrayLike):
+    def __init__(self, A: ArrayInput, d: ArrayInput):
         self.A = jnp.asarray(A, dtype=float)
         self.d = jnp.asarray(d, dtype=float).reshape(-1)
 
     def __check_init__(self):
-        from jaxaero._validate import check_finite, check_positive
-
         if self.A.ndim != 3 or self.A.shape[1:] != (3, 3) or self.A.shape[0] < 3:
             raise ValueError(
                 f"RationalFunctionApproximation.A: expected shape (3 + n_lags, 3, 3), got {tuple(self.A.shape)}"
@@ -112,16 +115,20 @@ class RationalFunctionApproximation(eqx.Module):
         """Complex Q(p) of shape p.shape + (3, 3)."""
         p = jnp.asarray(p)
         pe = p[..., None, None]
-        Q = self.A[0] + self.A[1] * pe + self.A[2] * pe**2
+        shape = p.shape + (3, 3)
+        A0, A1, A2 = (jnp.broadcast_to(a, shape) for a in self.A[:3])
+        pe = jnp.broadcast_to(pe, shape)
+        Q = A0 + A1 * pe + A2 * pe**2
         if self.n_lags:
-            frac = p[..., None] / (p[..., None] + self.d)  # (..., lags)
+            pl = jnp.broadcast_to(p[..., None], p.shape + self.d.shape)
+            frac = pl / (pl + jnp.broadcast_to(self.d, pl.shape))  # (..., lags)
             Q = Q + jnp.einsum("...n,nij->...ij", frac, self.A[3:])
         return Q
 
     def flutter_derivatives(self, K: ArrayLike) -> Array:
         """Scanlan-up FDs (K.shape + (3, 6)) of the RFA for harmonic motion, ``Q(iK) = K²(S + iD)``."""
         K = jnp.asarray(K, dtype=float)
-        Q = self(1j * K)
+        Q = self(jax.lax.complex(jnp.zeros_like(K), K))  # p = iK
         K2 = (K**2)[..., None, None]
         return matrices_to_fd(jnp.real(Q) / K2, jnp.imag(Q) / K2)
 
@@ -174,21 +181,68 @@ def flat_plate_jones() -> RationalFunctionApproximation:
     return flat_plate_rational(*JONES_COEFFICIENTS)
 
 
+def rational_basis(p: Array, d: Array, terms: tuple[int, ...] = ()) -> Complex[Array, "m nb"]:
+    """Complex basis of the rational form ``Σ_{j ∈ terms} C_j p^j + Σ_n C_n p/(p + d_n)``.
+
+    ``p`` (m,) complex Laplace variable (``p = iK`` for harmonic data), ``d`` (n,) poles > 0, ``terms``
+    the polynomial powers kept (Roger: (0, 1, 2); Theodorsen/admittance: (0,); a fixed constant: ()).
+    Returns (m, len(terms) + n): the polynomial columns first, then the lag columns ``p/(p + d_n)``.
+    """
+    cols = [p**j for j in terms]
+    poly = jnp.stack(cols, axis=-1) if cols else jnp.zeros(p.shape + (0,), p.dtype)
+    lag = p[:, None] / (p[:, None] + d[None, :].astype(p.dtype))
+    return jnp.concatenate([poly, lag], axis=-1)
+
+
+def solve_rational_coefficients(
+    p: Array, d: Array, Y: Array, w: Array, terms: tuple[int, ...] = ()
+) -> tuple[Float[Array, "nb e"], Complex[Array, "m e"]]:
+    """Real coefficients of :func:`rational_basis` fitted to complex data for *given* poles.
+
+    Weighted linear least squares ``min_C Σ_m w_m |Φ(p_m) C − Y_m|²`` over real ``C`` (the real and
+    imaginary parts stacked, ``[Re Φ; Im Φ] C ≈ [Re Y; Im Y]``), solved by the normal equations of the
+    column-scaled basis (Cholesky; columns such as p² and p/(p + d) differ by orders of magnitude).
+    Cheap and smoothly differentiable with respect to the poles (variable projection in
+    :mod:`identification.rational` differentiates through it).
+
+    Args:
+        p: (m,) complex Laplace variable; d: (n,) poles; Y: (m, e) complex data; w: (m,) weights ≥ 0.
+        terms: polynomial powers kept.
+
+    Returns:
+        (coefficients (len(terms) + n, e), residuals fit − Y (m, e)).
+    """
+    Phi = rational_basis(p, d, terms)
+    sw = jnp.sqrt(w)[:, None]
+    Ar = jnp.concatenate([sw * Phi.real, sw * Phi.imag], axis=0)
+    br = jnp.concatenate([sw * Y.real, sw * Y.imag], axis=0)
+    scale = jnp.sqrt(jnp.sum(Ar**2, axis=0))
+    scale = jnp.where(scale > 0, scale, 1.0)
+    As = Ar / scale[None, :]
+    L = jnp.linalg.cholesky(As.T @ As)
+    c = jax.scipy.linalg.cho_solve((L, True), As.T @ br) / scale[:, None]
+    return c, Phi @ c - Y
+
+
 def fit_theodorsen_lags(poles_k=(0.02, 0.08, 0.25, 0.8), k=None) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares amplitudes a_n of ``C(k) ≈ 1 − Σ a_n ik/(ik + b_n)`` for given poles ``b_n`` (in k),
-    fitted to Theodorsen's C(k) (:func:`jaxaero.aero.special.theodorsen`) on ``k`` (default 200
-    log-spaced points in [0.01, 5]); a linear problem in the real a_n.  Returns (a, b) for
-    :func:`flat_plate_rational`."""
-    from jaxaero.aero.special import theodorsen
+    fitted to Theodorsen's C(k) (:func:`jaxaero.aero.theodorsen.theodorsen`) on ``k`` (default 200
+    log-spaced points in [0.01, 5]).
 
+    The constant is fixed at C(0) = 1 (the quasi-steady limit), so the problem is linear in the real
+    a_n: :func:`solve_rational_coefficients` with ``terms=()`` on the data ``C(k) − 1`` (``p = ik``).
+    The same solve, with the poles optimised too, is :func:`identification.rational.fit_theodorsen`.
+    Returns (a, b) for :func:`flat_plate_rational`.  Computed in JAX's default precision: float64 when
+    x64 is enabled (tests, CLI, notebooks); with float32 the amplitudes are good to ~1e-5 relative.
+    """
     b = np.asarray(poles_k, dtype=float).reshape(-1)
+    check_positive("poles_k", b, "fit_theodorsen_lags: ")
     k = np.geomspace(0.01, 5.0, 200) if k is None else np.asarray(k, dtype=float)
+    check_positive("k", k, "fit_theodorsen_lags: ")
     C = np.asarray(theodorsen(k))
-    basis = -(1j * k[:, None]) / (1j * k[:, None] + b[None, :])
-    lhs = np.concatenate([basis.real, basis.imag])
-    rhs = np.concatenate([(C - 1).real, (C - 1).imag])
-    a = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
-    return a, b
+    p = jnp.asarray(1j * k)
+    c, _ = solve_rational_coefficients(p, jnp.asarray(b), jnp.asarray((C - 1.0)[:, None]), jnp.ones(k.shape), ())
+    return -np.asarray(c[:, 0]), b
 
 
 def flat_plate_fitted(poles_k=(0.02, 0.08, 0.25, 0.8)) -> RationalFunctionApproximation:
@@ -211,13 +265,11 @@ class AdmittanceRFA(eqx.Module):
     C: Float[Array, "k 3 3"]
     e: Float[Array, " lags"]
 
-    def __init__(self, C: ArrayLike, e: ArrayLike):
+    def __init__(self, C: ArrayInput, e: ArrayInput):
         self.C = jnp.asarray(C, dtype=float)
         self.e = jnp.asarray(e, dtype=float).reshape(-1)
 
     def __check_init__(self):
-        from jaxaero._validate import check_finite, check_positive
-
         if self.C.ndim != 3 or self.C.shape[1:] != (3, 3) or self.C.shape[0] != 1 + self.e.shape[0]:
             raise ValueError(
                 f"AdmittanceRFA.C: expected shape (1 + n_lags, 3, 3) = ({1 + self.e.shape[0]}, 3, 3), "
@@ -238,8 +290,10 @@ class AdmittanceRFA(eqx.Module):
     def __call__(self, p: ArrayLike) -> Array:
         """Complex χ(p), shape p.shape + (3, 3)."""
         p = jnp.asarray(p)
-        out = self.C[0] + 0j * p[..., None, None]
+        shape = p.shape + (3, 3)
+        out = jnp.broadcast_to(self.C[0], shape) + 0j * jnp.broadcast_to(p[..., None, None], shape)
         if self.n_lags:
-            frac = p[..., None] / (p[..., None] + self.e)
+            pl = jnp.broadcast_to(p[..., None], p.shape + self.e.shape)
+            frac = pl / (pl + jnp.broadcast_to(self.e, pl.shape))
             out = out + jnp.einsum("...n,nij->...ij", frac, self.C[1:])
         return out

@@ -19,21 +19,19 @@ import math
 
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from jaxaero.aero.special import (
+from jaxaero._validate import (
+    ArrayInput,
     as_float_array,
-    check_bc_type,
+    check_finite,
     check_grid,
-    check_policy,
     check_same_length,
-    check_table_values,
-    concrete_or_none,
-    cubic_spline_eval,
-    cubic_spline_slopes,
-    fmt_value,
+    check_shape,
+    check_table,
+    is_traced,
 )
+from jaxaero.aero._spline import check_bc_type, check_extrapolation, cubic_spline_eval, cubic_spline_slopes
 
 __all__ = [
     "AbstractStaticCoefficients",
@@ -98,8 +96,8 @@ class TabulatedStaticCoefficients(AbstractStaticCoefficients):
 
     def __init__(
         self,
-        alpha: ArrayLike,
-        values: ArrayLike,
+        alpha: ArrayInput,
+        values: ArrayInput,
         extrapolation: str = "error",
         bc_type: str = "not-a-knot",
     ):
@@ -116,24 +114,24 @@ class TabulatedStaticCoefficients(AbstractStaticCoefficients):
                            is_leaf=lambda x: x is None)
 
     def __check_init__(self):
-        check_policy(self.extrapolation)
+        check_extrapolation(self.extrapolation)
         check_bc_type(self.bc_type)
-        check_grid(self.alpha, "alpha")
-        check_table_values(
-            self.values,
+        check_grid("alpha", self.alpha)
+        check_table(
             "values",
+            self.values,
             (3,),
-            lambda idx: f"{COEFFICIENT_NAMES[idx[1]]} at alpha index {idx[0]}",
+            describe=lambda idx: f"{COEFFICIENT_NAMES[idx[1]]} at alpha index {idx[0]}",
         )
-        check_same_length(self.alpha, self.values, "alpha", "values")
+        check_same_length("values", self.values, "alpha", self.alpha)
 
     @classmethod
     def from_degrees(
         cls,
-        alpha_deg: ArrayLike,
-        cd: ArrayLike,
-        cl: ArrayLike,
-        cm: ArrayLike,
+        alpha_deg: ArrayInput,
+        cd: ArrayInput,
+        cl: ArrayInput,
+        cm: ArrayInput,
         extrapolation: str = "error",
         bc_type: str = "not-a-knot",
     ) -> "TabulatedStaticCoefficients":
@@ -150,7 +148,7 @@ class TabulatedStaticCoefficients(AbstractStaticCoefficients):
         return cls(alpha, jnp.stack(cols, axis=-1), extrapolation=extrapolation, bc_type=bc_type)
 
     def _policy(self, alpha) -> str:
-        if self.extrapolation == "error" and concrete_or_none(alpha) is None:
+        if self.extrapolation == "error" and is_traced(alpha):
             return "clamp"  # traced: flagged through in_range, reported as a status by the simulators
         return self.extrapolation
 
@@ -194,32 +192,27 @@ class PolynomialStaticCoefficients(AbstractStaticCoefficients):
 
     coefficients: Float[Array, "3 p"]
 
-    def __init__(self, coefficients: ArrayLike):
+    def __init__(self, coefficients: ArrayInput):
         self.coefficients = as_float_array(coefficients)
 
     def __check_init__(self):
-        c = concrete_or_none(self.coefficients)
-        if c is None:
-            return
+        c = self.coefficients
         if c.ndim != 2 or c.shape[0] != 3 or c.shape[1] < 1:
             raise ValueError(
                 f"coefficients must have shape (3, deg + 1); got {tuple(c.shape)}."
             )
-        bad = ~np.isfinite(c)
-        if np.any(bad):
-            j, p = (int(i) for i in np.argwhere(bad)[0])
-            raise ValueError(
-                f"coefficients[{j}, {p}] ({COEFFICIENT_NAMES[j]}, power {p}) is not finite: "
-                f"{fmt_value(c[j, p])}."
-            )
+        check_table(
+            "coefficients", c, (None,), describe=lambda idx: f"{COEFFICIENT_NAMES[idx[0]]}, power {idx[1]}"
+        )
 
     @staticmethod
     def _horner(coeffs: Array, alpha: Array) -> Array:
         # coeffs: (3, P) ascending; returns alpha.shape + (3,)
-        a = alpha[..., None]
-        out = jnp.broadcast_to(coeffs[:, -1], alpha.shape + (3,))
+        shape = alpha.shape + (3,)
+        a = jnp.broadcast_to(alpha[..., None], shape)
+        out = jnp.broadcast_to(coeffs[:, -1], shape)
         for p in range(coeffs.shape[1] - 2, -1, -1):
-            out = out * a + coeffs[:, p]
+            out = out * a + jnp.broadcast_to(coeffs[:, p], shape)
         return out
 
     def __call__(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
@@ -231,7 +224,7 @@ class PolynomialStaticCoefficients(AbstractStaticCoefficients):
         if P == 1:
             return jnp.zeros(alpha.shape + (3,), dtype=jnp.result_type(alpha, self.coefficients))
         powers = jnp.arange(1, P, dtype=self.coefficients.dtype)
-        return self._horner(self.coefficients[:, 1:] * powers, alpha)
+        return self._horner(self.coefficients[:, 1:] * powers[None, :], alpha)
 
 
 class LinearStaticCoefficients(AbstractStaticCoefficients):
@@ -250,25 +243,18 @@ class LinearStaticCoefficients(AbstractStaticCoefficients):
     slopes: Float[Array, " 3"]
     alpha0: Float[Array, ""]
 
-    def __init__(self, values: ArrayLike, slopes: ArrayLike, alpha0: ArrayLike = 0.0):
+    def __init__(self, values: ArrayInput, slopes: ArrayInput, alpha0: ArrayInput = 0.0):
         self.values = as_float_array(values)
         self.slopes = as_float_array(slopes)
         self.alpha0 = as_float_array(alpha0)
 
     def __check_init__(self):
         for name in ("values", "slopes"):
-            v = concrete_or_none(getattr(self, name))
-            if v is None:
-                continue
-            if v.shape != (3,):
-                raise ValueError(f"{name} must have shape (3,); got {tuple(v.shape)}.")
-            bad = ~np.isfinite(v)
-            if np.any(bad):
-                j = int(np.argmax(bad))
-                raise ValueError(f"{name}[{j}] ({COEFFICIENT_NAMES[j]}) is not finite: {fmt_value(v[j])}.")
-        a0 = concrete_or_none(self.alpha0)
-        if a0 is not None and (a0.shape != () or not np.isfinite(a0)):
-            raise ValueError(f"alpha0 must be a finite scalar (rad); got {fmt_value(a0)}.")
+            v = getattr(self, name)
+            check_shape(name, v, (3,))
+            check_finite(name, v, describe=lambda idx: COEFFICIENT_NAMES[idx[0]])
+        check_shape("alpha0 (rad)", self.alpha0, ())
+        check_finite("alpha0 (rad)", self.alpha0)
 
     @classmethod
     def flat_plate(cls) -> "LinearStaticCoefficients":
@@ -278,7 +264,9 @@ class LinearStaticCoefficients(AbstractStaticCoefficients):
 
     def __call__(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
         alpha = as_float_array(alpha)
-        return self.values + self.slopes * (alpha - self.alpha0)[..., None]
+        shape = alpha.shape + (3,)  # explicit broadcasting of the (3,) fields
+        values, slopes = jnp.broadcast_to(self.values, shape), jnp.broadcast_to(self.slopes, shape)
+        return values + slopes * (alpha - self.alpha0)[..., None]
 
     def derivative(self, alpha: ArrayLike) -> Float[Array, "*shape 3"]:
         alpha = as_float_array(alpha)

@@ -46,8 +46,8 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from jaxaero._validate import check_finite, is_concrete
+from jaxaero.aero._spline import cubic_spline_eval
 from jaxaero.aero.rational import matrices_to_fd
-from jaxaero.aero.special import cubic_spline_eval
 from jaxaero.forces.base import AbstractForceModel
 
 __all__ = [
@@ -86,10 +86,15 @@ class RheologicalParameters(eqx.Module):
     def transfer(self, p: ArrayLike) -> Array:
         """``T(p)`` for complex ``p`` broadcast against the batch (``p`` of shape ``(..., 1...)``)."""
         p = jnp.asarray(p)
-        T = self.k0 + self.c0 * p + self.m0 * p**2
+        # explicit broadcasting of p and the parameters to one shape (no implicit rank promotion)
+        shape = jnp.broadcast_shapes(p.shape, self.k0.shape)
+        k0, c0, m0, p = (jnp.broadcast_to(a, shape) for a in (self.k0, self.c0, self.m0, p))
+        k1, d1 = (jnp.broadcast_to(a, shape + self.k1.shape[-1:]) for a in (self.k1, self.d1))
+        m2, k2, r2 = (jnp.broadcast_to(a, shape + self.m2.shape[-1:]) for a in (self.m2, self.k2, self.r2))
+        T = k0 + c0 * p + m0 * p**2
         pe = p[..., None]
-        T = T + jnp.sum(self.k1 * pe / (pe + self.d1), axis=-1)
-        T = T + jnp.sum(self.m2 * pe**2 * (self.k2 + self.r2 * pe) / (pe**2 + self.r2 * pe + self.k2), axis=-1)
+        T = T + jnp.sum(k1 * pe / (pe + d1), axis=-1)
+        T = T + jnp.sum(m2 * pe**2 * (k2 + r2 * pe) / (pe**2 + r2 * pe + k2), axis=-1)
         return T
 
 
@@ -340,11 +345,11 @@ class RheologicalSelfExcited(AbstractForceModel):
         c, _, _, _ = self._inputs(kin, wind)
         return self.transfer.init_state(c)
 
-    def state_derivative(self, state, kin, wind):
+    def state_derivative(self, state, t, kin, wind):
         c, cs, _, rate = self._inputs(kin, wind)
         return self.transfer.state_derivative(state, c, cs, self._alpha(wind), _bcast_rate(rate, 3))
 
-    def forces(self, state, kin, wind):
+    def forces(self, state, t, kin, wind):
         c, cs, css, _ = self._inputs(kin, wind)
         Fh = jnp.sum(self.transfer.output(state, c, cs, css, self._alpha(wind)), axis=-1)
         norm = 0.5 * self.rho * wind.U**2 * self.B

@@ -16,13 +16,11 @@ corrected coefficients :class:`CorrectedStaticCoefficients`
     C*_j(α) = C_j(α_s) + ∫_{α_s}^{α} K*_j(a) C_j′(a) da        (K*_j constant or a function of α),
 
 the aerodynamic centres m_j, and the admittance phase-lag term of K17 eq. 20, W_rj = w − ż + m_j B θ̇ +
-n_j ẇ (:class:`CorrectedQuasiSteady`; ``linear=True`` gives its tangent at α_s, the linearised CQS).
-The rate ẇ comes from the wind sample when it carries one (``wdot``, e.g.
-:class:`jaxaero.forces.hybrid.WindWithRate`: exact); otherwise the model realises n_j ẇ causally with a
-first-order filter state z_j per component, τ_j ż_j = w − z_j with τ_j = |n_j|, and
-n_j ẇ ≈ sign(n_j)(w − z_j): for a lag (n_j < 0, e.g. Sears) the effective gust is exactly the lagged
-gust z_j, with transfer 1/(1 + iω|n_j|) whose phase −atan(ω|n_j|) ≈ ωn_j at the low frequencies where the
-CQS is meant to hold.  RK4 needs dt < 2.78 |n_j| for the filter; set n_j = 0 for lags much shorter than dt.
+n_j ẇ (:class:`CorrectedQuasiSteady`; :class:`LinearCorrectedQuasiSteady` is its tangent at α_s, the
+linearised CQS).  The rate ẇ is the wind sample's ``w_dot``, which every wind supplies exactly
+(:mod:`jaxaero.kinematics`), so the phase-lag term is exact: transfer 1 + iωn_j of the gust.  The same
+model with plain static coefficients (K* = 1) is the LF model of the band-superposition / hybrid models
+(D13 eqs. 7–10, :func:`jaxaero.forces.hybrid.corrected_lf_model`): one CQS implementation.
 :func:`corrected_quasi_steady` builds either form from FDs and admittances.
 
 MQS (K17 eq. 12): self-excited forces ½ρU² (K-independent FD-like coefficients) — ``fd_bar`` (3, 6)
@@ -40,14 +38,15 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._validate import check_finite, check_positive, is_concrete
-from ..aero.rational import fd_to_matrices
+from ..aero.rational import RationalFunctionApproximation, fd_to_matrices
 from ..aero.static import AbstractStaticCoefficients
-from .base import AbstractForceModel, Kinematics, WindSample
+from .base import AbstractLinearForceModel, Kinematics, SectionStateSpace, WindSample
 from .quasi_steady import _QuasiSteadyFamily
 
 __all__ = [
     "CorrectedQuasiSteady",
     "CorrectedStaticCoefficients",
+    "LinearCorrectedQuasiSteady",
     "ModifiedQuasiSteady",
     "aerodynamic_centres",
     "centres_and_lags",
@@ -138,12 +137,18 @@ class CorrectedStaticCoefficients(AbstractStaticCoefficients):
             return
         g = self.alpha_grid
         if g.ndim != 1 or g.shape[0] < 2 or self.k_star.shape != (g.shape[0], 3):
-            raise ValueError(f"{where}alpha_grid (n >= 2,) and k_star (n, 3) expected, got {g.shape} and {self.k_star.shape}")
+            raise ValueError(
+                f"{where}alpha_grid (n >= 2,) and k_star (n, 3) "
+                f"expected, got {g.shape} and {self.k_star.shape}"
+            )
         check_finite("alpha_grid", g, where)
         if is_concrete(g) and not np.all(np.diff(np.asarray(g)) > 0):
             raise ValueError(f"{where}alpha_grid must be strictly increasing, got {np.asarray(g)}")
         if is_concrete(self.alpha_s) and not float(g[0]) <= float(self.alpha_s) <= float(g[-1]):
-            raise ValueError(f"{where}alpha_s = {float(self.alpha_s)} rad lies outside alpha_grid [{float(g[0])}, {float(g[-1])}]")
+            raise ValueError(
+                f"{where}alpha_s = {float(self.alpha_s)} rad lies "
+                f"outside alpha_grid [{float(g[0])}, {float(g[-1])}]"
+            )
 
     @classmethod
     def from_derivatives(cls, base, alpha_s, fd, K, alpha_grid=None):
@@ -151,10 +156,14 @@ class CorrectedStaticCoefficients(AbstractStaticCoefficients):
         (constant K*), or (n, 3, 6) measured at the angles ``alpha_grid`` (n,) (α-dependent K*)."""
         fd = jnp.asarray(fd, dtype=float)
         if alpha_grid is None:
-            return cls(base, alpha_s, correction_coefficients(fd, K, base.derivative(jnp.asarray(alpha_s, dtype=float))))
+            slope = base.derivative(jnp.asarray(alpha_s, dtype=float))
+            return cls(base, alpha_s, correction_coefficients(fd, K, slope))
         g = jnp.asarray(alpha_grid, dtype=float)
         if fd.shape != g.shape + (3, 6):
-            raise ValueError(f"CorrectedStaticCoefficients.from_derivatives: fd must have shape {g.shape + (3, 6)}, got {fd.shape}")
+            raise ValueError(
+                f"CorrectedStaticCoefficients.from_derivatives: fd "
+                f"must have shape {g.shape + (3, 6)}, got {fd.shape}"
+            )
         return cls(base, alpha_s, correction_coefficients(fd, K, base.derivative(g)), g)
 
     def prepared(self):
@@ -173,24 +182,32 @@ class CorrectedStaticCoefficients(AbstractStaticCoefficients):
         lo, hi = float(self.alpha_grid[0]), float(self.alpha_grid[-1])
         if np.any((a < lo) | (a > hi)):
             bad = a[(a < lo) | (a > hi)].ravel()[0]
-            raise ValueError(f"CorrectedStaticCoefficients: alpha = {bad} rad outside the K* grid [{lo}, {hi}] (no extrapolation)")
+            raise ValueError(
+                f"CorrectedStaticCoefficients: alpha = {bad} rad "
+                f"outside the K* grid [{lo}, {hi}] (no extrapolation)"
+            )
 
     def __call__(self, alpha):
         alpha = jnp.asarray(alpha, dtype=float)
         self._check_concrete(alpha)
         C_s = self.base(self.alpha_s)
         if self.alpha_grid is None:
-            return C_s + self.k_star * (self.base(alpha) - C_s)
+            C = self.base(alpha)
+            C_s = jnp.broadcast_to(C_s, C.shape)  # explicit (3,) -> (..., 3)
+            return C_s + jnp.broadcast_to(self.k_star, C.shape) * (C - C_s)
         # ∫ over [α_s, α] split at the grid nodes: Gauss–Legendre on each piece where K* is linear
         g = self.alpha_grid
         lo_q, hi_q = jnp.minimum(alpha, self.alpha_s), jnp.maximum(alpha, self.alpha_s)
-        lo = jnp.clip(lo_q[..., None], g[:-1], g[1:])  # (..., n−1)
-        hi = jnp.clip(hi_q[..., None], g[:-1], g[1:])
+        seg = lo_q.shape + (g.shape[0] - 1,)  # (..., n−1)
+        g_lo, g_hi = jnp.broadcast_to(g[:-1], seg), jnp.broadcast_to(g[1:], seg)
+        lo = jnp.clip(lo_q[..., None], g_lo, g_hi)
+        hi = jnp.clip(hi_q[..., None], g_lo, g_hi)
         half = 0.5 * (hi - lo)
-        nodes = (lo + half)[..., None] + half[..., None] * jnp.asarray(_GAUSS_X)  # (..., n−1, 8)
+        x_gauss = jnp.broadcast_to(jnp.asarray(_GAUSS_X), seg + (len(_GAUSS_X),))
+        nodes = (lo + half)[..., None] + half[..., None] * x_gauss  # (..., n−1, 8)
         integrand = self._k_at(nodes) * self.base.derivative(nodes)  # (..., n−1, 8, 3)
         total = jnp.einsum("...i,q,...iqj->...j", half, jnp.asarray(_GAUSS_W), integrand)
-        return C_s + jnp.sign(alpha - self.alpha_s)[..., None] * total
+        return jnp.broadcast_to(C_s, total.shape) + jnp.sign(alpha - self.alpha_s)[..., None] * total
 
     def derivative(self, alpha):
         alpha = jnp.asarray(alpha, dtype=float)
@@ -205,68 +222,49 @@ class CorrectedStaticCoefficients(AbstractStaticCoefficients):
         return ok
 
 
-class CorrectedQuasiSteady(_QuasiSteadyFamily):
-    """CQS force model (module docstring; K17 eqs. 9–11 and 20–21).
-
-    Fields (besides those of the QS family): ``coefficients`` should be a
-    :class:`CorrectedStaticCoefficients` (any static coefficients are accepted: K* = 1);
-    ``phase_lag`` (3,) n_j in s; ``linear`` (static): False — nonlinear CQS (the QS forces of K17 eqs.
-    2–5 with the corrected coefficients), True — its linearisation about α0 (LQS form, K17 eq. 6).
-    State: the filtered gust z (..., 3) when the wind sample carries no ``wdot``.
-    """
+class _AbstractCorrectedQuasiSteady(_QuasiSteadyFamily):
+    """Fields shared by the nonlinear and linearised CQS: those of the QS family plus ``phase_lag``
+    (3,) n_j in s, acting on the wind rate ẇ in the vertical gust w + n_j ẇ (K17 eq. 20).  Memoryless:
+    no internal state."""
 
     phase_lag: Float[Array, " 3"]
-    linear: bool = eqx.field(static=True)
     uses_acceleration: ClassVar[bool] = False
 
-    def __init__(self, coefficients, B, rho=1.225, alpha0=0.0, aero_centre=(0.0, 0.0, 0.0), phase_lag=(0.0, 0.0, 0.0),
-                 linear: bool = False):
+    def __init__(self, coefficients, B, rho=1.225, alpha0=0.0, aero_centre=(0.0, 0.0, 0.0), phase_lag=(0.0, 0.0, 0.0)):
         super().__init__(coefficients, B, rho=rho, alpha0=alpha0, aero_centre=aero_centre)
         self.phase_lag = jnp.broadcast_to(jnp.asarray(phase_lag, dtype=float), (3,))
-        self.linear = bool(linear)
 
     def __check_init__(self):
-        check_finite("phase_lag", self.phase_lag, "CorrectedQuasiSteady.")
+        check_finite("phase_lag", self.phase_lag, f"{type(self).__name__}.")
 
-    def init(self, kin: Kinematics, wind: WindSample):
-        return {"z": wind.w[..., None] * jnp.ones(kin.q.shape, dtype=kin.q.dtype)}
-
-    def _tau(self):
-        n = jnp.abs(self.phase_lag)
-        return jnp.where(n > 0, n, 1.0)
-
-    def state_derivative(self, state, kin: Kinematics, wind: WindSample):
-        z = state["z"]
-        rate = (wind.w[..., None] - z) / self._tau()
-        return {"z": jnp.where(self.phase_lag != 0, rate, 0.0)}
-
-    def _with_gust(self, state, wind: WindSample):
-        wdot = getattr(wind, "wdot", None)
-        w = wind.w[..., None]
-        if wdot is not None:
-            lead = self.phase_lag * jnp.asarray(wdot)[..., None]
-        else:
-            lead = jnp.sign(self.phase_lag) * (w - state["z"])  # n_j ẇ ≈ sign(n_j)(w − z_j)
-        return _GustWind(wind.U, wind.u, wind.v, wind.w, w + lead)
-
-    def _vertical_gust(self, wind):
-        wj = getattr(wind, "w_components", None)
-        return super()._vertical_gust(wind) if wj is None else wj
-
-    def forces(self, state, kin, wind):
-        gw = self._with_gust(state, wind)
-        return self._linear(kin, gw, moving=True) if self.linear else self._nonlinear(kin, gw, moving=True)
-
-    def valid(self, state, kin, wind):
-        if self.linear:
-            return jnp.asarray(True)
-        return self._valid(kin, self._with_gust(state, wind), moving=True)
+    def _phase_lag(self):
+        return self.phase_lag
 
 
-class _GustWind(WindSample):
-    """A wind sample with the per-component effective vertical gust (..., 3) of the CQS."""
+class CorrectedQuasiSteady(_AbstractCorrectedQuasiSteady):
+    """Nonlinear CQS force model (module docstring; K17 eqs. 9–11 and 20–21): the QS forces of K17
+    eqs. 2–5 with the corrected coefficients (``coefficients`` should be a
+    :class:`CorrectedStaticCoefficients`; any static coefficients are accepted: K* = 1), aerodynamic
+    centres ``aero_centre`` m_j and phase-lag times ``phase_lag`` n_j (s).  With plain static
+    coefficients this is also the LF model of D13 (eqs. 7–10)."""
 
-    w_components: Array
+    def forces(self, state, t, kin: Kinematics, wind: WindSample):
+        return self._nonlinear(kin, wind, moving=True)
+
+    def valid(self, state, t, kin, wind):
+        return self._valid(kin, wind, moving=True)
+
+
+class LinearCorrectedQuasiSteady(_AbstractCorrectedQuasiSteady, AbstractLinearForceModel):
+    """Linearised CQS: the tangent of :class:`CorrectedQuasiSteady` about α0 (LQS form, K17 eq. 6, with
+    slopes K*_j C_j′, centres m_j and the phase-lag term n_j ẇ); exactly linear, realisation in closed
+    form (:meth:`state_space`, the phase lag in ``buffeting_rate``)."""
+
+    def forces(self, state, t, kin: Kinematics, wind: WindSample):
+        return self._linear(kin, wind, moving=True)
+
+    def state_space(self, U) -> SectionStateSpace:
+        return self._linear_state_space(U, moving=True)
 
 
 def corrected_quasi_steady(coefficients: AbstractStaticCoefficients, fd, K, B, rho=1.225, alpha0=0.0, *,
@@ -277,8 +275,9 @@ def corrected_quasi_steady(coefficients: AbstractStaticCoefficients, fd, K, B, r
     α0; ``K`` is e.g. that of (f_h + f_α)/2 or of f_α at the speed considered (K17 Table 1's two CQS
     variants).  ``chi_w`` (3,) complex w-admittances at K with the mean speed ``U`` add the phase-lag
     times n_j (eq. 21).  ``fd_grid`` (n, 3, 6) FDs at K measured at the angles ``alpha_grid`` (n,) make K*
-    α-dependent (eq. 9 with K*(α)).  ``linear=True`` (default) returns the linearised CQS (an LQS with
-    slopes K*_j C_j′ and centres m_j), ``linear=False`` the nonlinear CQS.
+    α-dependent (eq. 9 with K*(α)).  ``linear=True`` (default) returns the linearised CQS
+    (:class:`LinearCorrectedQuasiSteady`, an LQS with slopes K*_j C_j′ and centres m_j), ``linear=False``
+    the nonlinear :class:`CorrectedQuasiSteady`.
     """
     fd = jnp.asarray(fd)
     if fd.shape != (3, 6):
@@ -290,7 +289,8 @@ def corrected_quasi_steady(coefficients: AbstractStaticCoefficients, fd, K, B, r
     else:
         corrected = CorrectedStaticCoefficients.from_derivatives(coefficients, a0, fd_grid, K, alpha_grid)
     m, n = centres_and_lags(coefficients, fd, K, B, a0, chi_w, U, "corrected_quasi_steady")
-    return CorrectedQuasiSteady(corrected, B, rho, alpha0=a0, aero_centre=m, phase_lag=n, linear=linear)
+    cls = LinearCorrectedQuasiSteady if linear else CorrectedQuasiSteady
+    return cls(corrected, B, rho, alpha0=a0, aero_centre=m, phase_lag=n)
 
 
 def centres_and_lags(coefficients, fd, K, B, alpha0, chi_w=None, U=None, where="centres_and_lags"):
@@ -305,11 +305,13 @@ def centres_and_lags(coefficients, fd, K, B, alpha0, chi_w=None, U=None, where="
     return m, phase_lag_coefficient(jnp.asarray(chi_w), K, U, B)
 
 
-class ModifiedQuasiSteady(AbstractForceModel):
+class ModifiedQuasiSteady(AbstractLinearForceModel):
     """MQS (K17 eq. 12): F_se = ½ρU² S [S̄ q̂ + D̄ (B/U) q̂̇] with frequency-independent matrices
     (S̄, D̄) = K-independent K²(S_FD, K⁻¹ D_FD)... stored as ``stiffness`` (3, 3) and ``damping`` (3, 3),
     dimensionless on q̂ = (y/B, z/B, θ).  Self-excited forces only: add static and buffeting forces
-    with :class:`jaxaero.forces.base.SumOfForces` (e.g. with an LST model, as K17 does)."""
+    with :func:`jaxaero.forces.base.sum_of_forces` (e.g. with an LST model, as K17 does).  Realisation
+    (:meth:`state_space`): K_a = ½ρU² S S̄ T, C_a = ½ρUB S D̄ T (S = diag(B, B, B²), T = diag(1/B, 1/B, 1)),
+    no lags, no static or buffeting part."""
 
     stiffness: Float[Array, "3 3"]
     damping: Float[Array, "3 3"]
@@ -331,20 +333,29 @@ class ModifiedQuasiSteady(AbstractForceModel):
         check_positive("B", self.B, "ModifiedQuasiSteady.")
         check_positive("rho", self.rho, "ModifiedQuasiSteady.")
 
-    def forces(self, state, kin: Kinematics, wind: WindSample):
+    def forces(self, state, t, kin: Kinematics, wind: WindSample):
         T = jnp.stack([1 / self.B, 1 / self.B, jnp.ones_like(self.B)])
         S = jnp.stack([self.B, self.B, self.B**2])
         U = jnp.asarray(wind.U)[..., None]
-        Fh = jnp.einsum("ij,...j->...i", self.stiffness, kin.q * T) + (self.B / U) * jnp.einsum(
-            "ij,...j->...i", self.damping, kin.qdot * T
+        Tq, Tqd = jnp.broadcast_to(T, kin.q.shape), jnp.broadcast_to(T, kin.qdot.shape)  # explicit (3,) -> (..., 3)
+        Fh = jnp.einsum("ij,...j->...i", self.stiffness, kin.q * Tq) + (self.B / U) * jnp.einsum(
+            "ij,...j->...i", self.damping, kin.qdot * Tqd
         )
-        return 0.5 * self.rho * U**2 * S * Fh
+        return 0.5 * self.rho * U**2 * jnp.broadcast_to(S, Fh.shape) * Fh
+
+    def state_space(self, U) -> SectionStateSpace:
+        U = jnp.asarray(U, dtype=float)
+        T = jnp.stack([1 / self.B, 1 / self.B, jnp.ones_like(self.B)])
+        S = jnp.stack([self.B, self.B, self.B**2])
+        K = 0.5 * self.rho * U**2 * S[:, None] * self.stiffness * T[None, :]
+        C = 0.5 * self.rho * U * self.B * S[:, None] * self.damping * T[None, :]
+        return SectionStateSpace(jnp.zeros(3, K.dtype), K, C)
 
     def rfa(self):
-        """The equivalent (lag-free) Roger RFA A1 = stiffness, A2 = damping, A3 = 0 (for flutter)."""
-        from ..aero.rational import RationalFunctionApproximation
-
-        return RationalFunctionApproximation(jnp.stack([self.stiffness, self.damping, jnp.zeros((3, 3))]), jnp.zeros((0,)))
+        """The equivalent (lag-free) Roger RFA A1 = stiffness, A2 = damping, A3 = 0 (kept for the flutter
+        module until it consumes :meth:`state_space`)."""
+        A = jnp.stack([self.stiffness, self.damping, jnp.zeros((3, 3))])
+        return RationalFunctionApproximation(A, jnp.zeros((0,)))
 
 
 def _mqs_from_q(Q, K):

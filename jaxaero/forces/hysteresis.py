@@ -34,13 +34,12 @@ projected on the fixed axes), U_T² = U_r² + W_r²:
     F_D = ½ρU_T²B C_D,  F_L = ½ρU_T²B C_L,  M = ½ρU_T²B² C_M,
     D = F_D cos φ − F_L sin φ,   L = F_D sin φ + F_L cos φ.
 
-Rates of the wind: a plain :class:`~jaxaero.forces.base.WindSample` carries no time derivatives; the
-model reads ``udot``/``wdot`` from a :class:`WindSampleWithRates`, which :class:`WithRates` produces from
-any wind by differentiating it in time (forward-mode AD, exact).  A plain sample is taken to have
-u̇ = ẇ = 0 (steady wind).  Accelerations come from ``kin.qddot``: exact in ``simulate_forced`` (the
-motion's analytic q̈); in the coupled ``simulate`` the section accelerations of the previous Runge–Kutta
-stage (an explicit one-stage lag, accurate because the aerodynamic added inertia is tiny next to the
-deck's mass).
+Rates of the wind: every :class:`~jaxaero.kinematics.WindSample` carries u̇ and ẇ (``u_dot``, ``w_dot``),
+computed exactly by the wind itself (forward-mode AD of its components in t), so the model needs no
+wrapper and turbulence can never be mistaken for a steady wind.  Accelerations come from ``kin.qddot``:
+exact in ``simulate_forced`` (the motion's analytic q̈); in the coupled ``simulate`` the section accelerations
+of the previous Runge–Kutta stage (an explicit one-stage lag, accurate because the aerodynamic added inertia
+is tiny next to the deck's mass).
 
 Small-amplitude torsional motion θ = A sin ωt about ψ_ref (element off) gives the Zasso torsional
 derivatives (M = ½ρU²B²(−a2* Bθ̇/U + a3* θ), K = Bω/U, see :func:`torsional_derivatives`):
@@ -60,14 +59,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._results import RESULTS, maybe_throw, status_message
+from .._roots import newton_root
 from .._validate import check_finite, check_positive, check_shape, is_concrete
-from ..aero.static import AbstractStaticCoefficients
-from ..wind.deterministic import AbstractWind
-from .base import AbstractForceModel, Kinematics, WindSample
+from ..aero.static import AbstractStaticCoefficients, TabulatedStaticCoefficients
+from ..conventions import vstar_to_K
+from .base import AbstractForceModel, AbstractLinearForceModel, Kinematics, SectionStateSpace, WindSample
 
 __all__ = [
-    "WindSampleWithRates",
-    "WithRates",
     "HysteresisState",
     "DianaHysteresis",
     "LinearisedDianaHysteresis",
@@ -76,6 +75,7 @@ __all__ = [
     "torsional_derivatives",
     "N_BETA",
     "MODES",
+    "StaticEquilibrium",
     "static_equilibrium",
     "diana2010_demonstration",
 ]
@@ -83,46 +83,6 @@ __all__ = [
 #: Number of polynomial coefficients per force component in D10 eq. 5.
 N_BETA = 7
 MODES = ("sharp", "smooth")
-
-
-# ----------------------------------------------------------------------------------------------------
-# Wind with time derivatives
-# ----------------------------------------------------------------------------------------------------
-
-
-class WindSampleWithRates(WindSample):
-    """A wind sample that also carries the time derivatives ``udot``, ``wdot`` (m/s²) of u and w."""
-
-    udot: Float[Array, "..."]
-    wdot: Float[Array, "..."]
-
-
-def wind_rates(wind: WindSample):
-    """(u̇, ẇ) of a sample: its fields if it carries them, zeros (steady wind) otherwise."""
-    udot = getattr(wind, "udot", None)
-    wdot = getattr(wind, "wdot", None)
-    if udot is None or wdot is None:
-        z = jnp.zeros_like(jnp.asarray(wind.u) + jnp.asarray(wind.U))
-        return z, z
-    return udot, wdot
-
-
-class WithRates(AbstractWind):
-    """Wrap any wind so its samples carry exact time derivatives of u and w (``jax.jvp`` in t).
-
-    ``WithRates(HarmonicWind.vertical_gust(7.0, 1.0, 0.7))`` is the wind to give a
-    :class:`DianaHysteresis` run: the model's ψ̇ needs ẇ.
-    """
-
-    wind: AbstractWind
-
-    def evaluate(self, t) -> WindSampleWithRates:
-        t = jnp.asarray(t, dtype=float)
-        s, ds = jax.jvp(self.wind.evaluate, (t,), (jnp.ones_like(t),))
-        return WindSampleWithRates(s.U, s.u, s.v, s.w, ds.u, ds.w)
-
-    def check_covers(self, t_end: float) -> None:
-        self.wind.check_covers(t_end)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -159,7 +119,7 @@ def torsional_derivatives(model: "DianaHysteresis", vstar):
     motion about ψ_ref at reduced velocity ``vstar`` = U/(fB) (element off; derivation in the module
     docstring).  a2* > 0 is positive aerodynamic damping (D10: a2* < 0 at θm = 6° is the instability)."""
     vstar = jnp.asarray(vstar, dtype=float)
-    K = 2 * jnp.pi / vstar
+    K = vstar_to_K(vstar)
     m = model.b_star / model.B
     slope = model.static.derivative(model.psi_ref)[2] + model.beta[2, 1]
     a2 = -(model.beta[2, 2] + m * slope)
@@ -273,7 +233,7 @@ class DianaHysteresis(AbstractForceModel):
         """(ψ [rad], ψ̇* = ψ̇B/U, φ [rad], U_T² [m²/s²]) of D10 eq. 4, each of the node shape (...)."""
         ydot, zdot, thdot = kin.qdot[..., 0], kin.qdot[..., 1], kin.qdot[..., 2]
         yddot, zddot, thddot = kin.qddot[..., 0], kin.qddot[..., 1], kin.qddot[..., 2]
-        udot, wdot = wind_rates(wind)
+        udot, wdot = wind.u_dot, wind.w_dot
         Ur = wind.U + wind.u - ydot
         Wr = wind.w - zdot + self.b_star * thdot
         Urd = udot - yddot
@@ -295,7 +255,7 @@ class DianaHysteresis(AbstractForceModel):
         gh = element_gate(
             psi_peak, rate, latch, self.psi_threshold, self.sharpness, self.mode, self.psi_width, self.rate_width
         )
-        return gh[..., None] * self.element_damping
+        return gh[..., None] * jnp.broadcast_to(self.element_damping, gh.shape + (3,))
 
     def coefficients(self, psi, rate, psi_peak, latch=None):
         """C_j(ψ, ψ̇*) of eq. 5 plus the element, (..., 3) = (C_D, C_L, C_M) in relative-wind axes.
@@ -306,11 +266,11 @@ class DianaHysteresis(AbstractForceModel):
 
     # -- protocol --------------------------------------------------------------------------------
 
-    def init(self, kin: Kinematics, wind: WindSample) -> HysteresisState:
-        psi, _, _, _ = self.angle_of_attack(kin, wind)
+    def init(self, kin0: Kinematics, wind0: WindSample) -> HysteresisState:
+        psi, _, _, _ = self.angle_of_attack(kin0, wind0)
         return HysteresisState(psi, (psi > self.psi_threshold).astype(psi.dtype))
 
-    def forces(self, state: HysteresisState, kin: Kinematics, wind: WindSample):
+    def forces(self, state: HysteresisState, t, kin: Kinematics, wind: WindSample):
         psi, rate, phi, UT2 = self.angle_of_attack(kin, wind)
         C = self.coefficients(psi, rate, state.psi_peak, state.latch)
         q = 0.5 * self.rho * UT2 * self.B
@@ -318,10 +278,10 @@ class DianaHysteresis(AbstractForceModel):
         c, s = jnp.cos(phi), jnp.sin(phi)
         return jnp.stack([FD * c - FL * s, FD * s + FL * c, FM], axis=-1)
 
-    def state_derivative(self, state, kin, wind):
+    def state_derivative(self, state, t, kin, wind):
         return jax.tree_util.tree_map(jnp.zeros_like, state)
 
-    def update(self, state: HysteresisState, kin: Kinematics, wind: WindSample, dt) -> HysteresisState:
+    def update(self, state: HysteresisState, t, kin: Kinematics, wind: WindSample) -> HysteresisState:
         """Once per step: ψ_peak ← ψ while ψ̇ ≥ 0 (held while ψ̇ < 0); latch ← [ψ_peak > ψ_threshold]."""
         psi, rate, _, _ = self.angle_of_attack(kin, wind)
         peak = jnp.where(rate >= 0, psi, state.psi_peak)
@@ -345,7 +305,7 @@ class DianaHysteresis(AbstractForceModel):
         return LinearisedDianaHysteresis(self.without_element(), U, q0)
 
 
-class LinearisedDianaHysteresis(AbstractForceModel):
+class LinearisedDianaHysteresis(AbstractLinearForceModel):
     """Tangent linear model of :class:`DianaHysteresis` (element off) about a still deck at ``q0`` in the
     steady mean wind ``U``: F = F0 + ∂F/∂(q, q̇, q̈, u, w, u̇, ẇ)·(δq, q̇, q̈, u, w, u̇, ẇ), evaluated by one
     forward-mode JVP per call.  Linear in every input: the "linear model" beside the nonlinear one
@@ -366,13 +326,31 @@ class LinearisedDianaHysteresis(AbstractForceModel):
 
     def _f(self, q, qd, qdd, u, w, ud, wd):
         kin = Kinematics(q, qd, qdd)
-        wind = WindSampleWithRates(self.U, u, jnp.zeros_like(u), w, ud, wd)
+        z = jnp.zeros_like(u)
+        wind = WindSample(self.U, u, z, w, ud, z, wd)
         psi = self.model.angle_of_attack(kin, wind)[0]
         state = HysteresisState(psi, jnp.zeros_like(psi))
-        return self.model.forces(state, kin, wind)
+        return self.model.forces(state, jnp.zeros((), psi.dtype), kin, wind)
 
-    def forces(self, state, kin: Kinematics, wind: WindSample):
-        udot, wdot = wind_rates(wind)
+    def state_space(self, U=None) -> SectionStateSpace:
+        """Realisation about (q0, still air): F0 and the Jacobians in (q, q̇, q̈, u, w, u̇, ẇ) at the model's
+        own mean speed ``self.U`` (``U``, if given, must be that speed: the tangent is taken there).
+        The static part is F(q0) − K q0, so that ``output(q, …)`` equals ``forces`` for absolute q."""
+        if U is not None and is_concrete(U) and not np.allclose(np.asarray(U), np.asarray(self.U)):
+            raise ValueError(
+                f"LinearisedDianaHysteresis.state_space: U = {U!r} "
+                f"differs from the model's U = {float(self.U)}"
+            )
+        z, z3 = jnp.zeros(()), jnp.zeros(3)
+        primal = (self.q0, z3, z3, z, z, z, z)
+        F0 = self._f(*primal)
+        K, C, M, Bu, Bw, Bud, Bwd = jax.jacfwd(self._f, argnums=tuple(range(7)))(*primal)
+        zc = jnp.zeros(3, F0.dtype)
+        return SectionStateSpace(F0 - K @ self.q0, K, C, M, buffeting=jnp.stack([Bu, zc, Bw], axis=-1),
+                                 buffeting_rate=jnp.stack([Bud, zc, Bwd], axis=-1))
+
+    def forces(self, state, t, kin: Kinematics, wind: WindSample):
+        udot, wdot = wind.u_dot, wind.w_dot
         shape = jnp.shape(wind.u + wind.U)
         z = jnp.zeros(shape)
         z3 = jnp.zeros(shape + (3,))
@@ -395,53 +373,67 @@ class LinearisedDianaHysteresis(AbstractForceModel):
 # ----------------------------------------------------------------------------------------------------
 
 
-def static_equilibrium(structure, model: AbstractForceModel, U, *, iterations: int = 20):
-    """Generalised displacement η_s of the still deck in steady wind U: K η = Σ w Φᵀ F(Φη), by Newton
-    iterations (forward-mode Jacobian, compiled).  Returns η_s (n_modes,); raises if not converged."""
-    eta, r = _static_newton(structure, model, jnp.asarray(U, dtype=float), iterations)
-    _check_converged(r, structure, eta)
-    return eta
+class StaticEquilibrium(eqx.Module):
+    """Static state of a deck in steady wind: ``eta`` (n_modes,) generalised displacements and ``status``
+    (a :class:`~jaxaero._results.RESULTS` item: successful, not_converged or nonfinite)."""
+
+    eta: Float[Array, " modes"]
+    status: RESULTS
+
+
+def static_equilibrium(structure, model: AbstractForceModel, U, *, max_steps: int = 50, rtol: float = 1e-12,
+                       atol: float = 1e-14, throw: bool = True) -> StaticEquilibrium:
+    """Static state η_s of the still deck (q̇ = q̈ = 0) in steady wind U (m/s): the root of
+
+        r(η) = [K η − Σ_n w_n Φ_nᵀ F(Φ_n η)] / diag(K) = 0        (residual in units of η)
+
+    by Newton's method on optimistix (:func:`jaxaero._roots.newton_root`: forward-mode Jacobian, LU), from
+    η = 0, at most ``max_steps`` steps, tolerances on the step (``rtol``, ``atol``) and on r (``atol``).
+    Derivatives of η_s with respect to the structure, the model's parameters and U come from the implicit
+    function theorem (exact to every order; nothing is differentiated through the iterations).  Works under
+    ``jit``/``vmap``.  Non-convergence is the status ``not_converged``; ``throw=True`` (default) raises it
+    through ``eqx.error_if`` (also inside ``jit``), ``throw=False`` returns it."""
+    sol = _static_root(structure, model, jnp.asarray(U, dtype=float), max_steps, rtol, atol)
+    return StaticEquilibrium(sol.value, maybe_throw(sol.status, throw, "static_equilibrium"))
 
 
 def _still_forces(structure, model, U, eta):
     q = structure.node_displacements(eta)
     z = jnp.zeros_like(q)
     kin = Kinematics(q, z, z)
-    ws = WindSample(U, jnp.zeros(()), jnp.zeros(()), jnp.zeros(())).broadcast(q.shape[:-1])
-    return structure.generalised_force(model.forces(model.init(kin, ws), kin, ws))
+    ws = WindSample.frozen(U).broadcast(q.shape[:-1])
+    return structure.generalised_force(model.forces(model.init(kin, ws), jnp.zeros((), q.dtype), kin, ws))
+
+
+def _static_residual(eta, args):
+    structure, model, U = args
+    K = structure.stiffness_matrix()
+    return (K @ eta - _still_forces(structure, model, U, eta)) / jnp.diag(K)
 
 
 @eqx.filter_jit
-def _static_newton(structure, model, U, iterations):
-    K = structure.stiffness_matrix()
-    res = lambda eta: K @ eta - _still_forces(structure, model, U, eta)  # noqa: E731
-    step = lambda _, eta: eta - jnp.linalg.solve(jax.jacfwd(res)(eta), res(eta))  # noqa: E731
-    eta = jax.lax.fori_loop(0, iterations, step, jnp.zeros(structure.n_modes))
-    return eta, res(eta)
+def _static_root(structure, model, U, max_steps, rtol, atol):
+    return newton_root(_static_residual, jnp.zeros(structure.n_modes, U.dtype), (structure, model, U), rtol=rtol,
+                       atol=atol, max_steps=max_steps)
 
 
-@eqx.filter_jit
-def _static_newton_incidence(structure, model, U, theta_mean, iterations):
-    """Unknowns (η, α0): K η = f(η; α0) and α0 + θ(η) = θm at node 0."""
-    K = structure.stiffness_matrix()
+def _incidence_residual(x, args):
+    """Unknowns (η, α0): K η = f(η; α0) (scaled by 1/diag K) and α0 + θ(η) = θm at node 0."""
+    structure, model, U, theta_mean = args
     n = structure.n_modes
-
-    def res(x):
-        eta, a0 = x[:n], x[n]
-        m = eqx.tree_at(lambda mm: mm.alpha0, model, a0)
-        theta = structure.node_displacements(eta)[0, 2]
-        return jnp.concatenate([K @ eta - _still_forces(structure, m, U, eta), (a0 + theta - theta_mean)[None]])
-
-    step = lambda _, x: x - jnp.linalg.solve(jax.jacfwd(res)(x), res(x))  # noqa: E731
-    x = jax.lax.fori_loop(0, iterations, step, jnp.concatenate([jnp.zeros(n), theta_mean[None]]))
-    return x[:n], x[n], res(x)
+    eta, a0 = x[:n], x[n]
+    m = eqx.tree_at(lambda mm: mm.alpha0, model, a0)
+    theta = structure.node_displacements(eta)[0, 2]
+    K = structure.stiffness_matrix()
+    r = (K @ eta - _still_forces(structure, m, U, eta)) / jnp.diag(K)
+    return jnp.concatenate([r, (a0 + theta - theta_mean)[None]])
 
 
-def _check_converged(r, structure, eta):
-    r = np.asarray(r)
-    scale = float(np.max(np.abs(np.asarray(structure.stiffness_matrix() @ eta)))) + 1.0
-    if not np.all(np.isfinite(r)) or np.max(np.abs(r)) > 1e-9 * scale:
-        raise ValueError(f"static_equilibrium: Newton iterations did not converge (residual {r!r})")
+@eqx.filter_jit
+def _static_root_incidence(structure, model, U, theta_mean, max_steps=50, rtol=1e-12, atol=1e-14):
+    x0 = jnp.concatenate([jnp.zeros(structure.n_modes), theta_mean[None]])
+    return newton_root(_incidence_residual, x0, (structure, model, U, theta_mean), rtol=rtol, atol=atol,
+                       max_steps=max_steps)
 
 
 def diana2010_demonstration(case, *, U=7.0, theta_mean_deg=3.5):
@@ -457,8 +449,6 @@ def diana2010_demonstration(case, *, U=7.0, theta_mean_deg=3.5):
     Returns (model, eta_s): ``model`` a :class:`DianaHysteresis`, ``eta_s`` the static generalised
     displacements (start the coupled run there: ``simulate(..., eta0=eta_s)``).
     """
-    from ..aero.static import TabulatedStaticCoefficients
-
     sc = case.static_coefficients
     static = TabulatedStaticCoefficients(sc.alpha, sc.values, extrapolation="linear") if isinstance(
         sc, TabulatedStaticCoefficients) else sc
@@ -473,6 +463,8 @@ def diana2010_demonstration(case, *, U=7.0, theta_mean_deg=3.5):
             psi_threshold=thm + math.radians(1.3), element_damping=(0.0, 0.0, 2.0), mode="sharp",
         )
 
-    eta, alpha0, r = _static_newton_incidence(case.structure, make(thm), jnp.asarray(float(U)), jnp.asarray(thm), 20)
-    _check_converged(r, case.structure, eta)
-    return make(float(alpha0)), eta
+    sol = _static_root_incidence(case.structure, make(thm), jnp.asarray(float(U)), jnp.asarray(thm))
+    if sol.status != RESULTS.successful:  # eager builder (concrete values), not inside a traced function
+        raise ValueError(f"diana2010_demonstration: static equilibrium at U = {U} m/s: {status_message(sol.status)}")
+    n = case.structure.n_modes
+    return make(float(sol.value[n])), sol.value[:n]

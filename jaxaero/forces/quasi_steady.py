@@ -38,7 +38,7 @@ from jaxtyping import Array, Float
 
 from .._validate import check_finite, check_positive, check_shape
 from ..aero.static import AbstractStaticCoefficients
-from .base import AbstractForceModel, Kinematics, WindSample
+from .base import AbstractForceModel, AbstractLinearForceModel, Kinematics, SectionStateSpace, WindSample
 
 
 class _QuasiSteadyFamily(AbstractForceModel):
@@ -79,10 +79,19 @@ class _QuasiSteadyFamily(AbstractForceModel):
                 f"{where}coefficients must be an AbstractStaticCoefficients, got {type(self.coefficients).__name__}"
             )
 
+    def _phase_lag(self):
+        """n_j (3,) s of the phase-lag term n_j ẇ in the vertical gust (zero but for the CQS)."""
+        return None
+
     def _vertical_gust(self, wind: WindSample):
-        """The vertical gust seen by each force component j = D, L, M, (..., 3) (m/s); the plain QS
-        family sees ``w`` in all three (CQS adds its phase-lag term here)."""
-        return wind.w[..., None] * jnp.ones(3, dtype=wind.w.dtype)
+        """The vertical gust seen by each force component j = D, L, M, (..., 3) (m/s): ``w`` for the plain
+        QS family, w + n_j ẇ for the CQS (K17 eq. 20, D13 eq. 10)."""
+        w0 = jnp.asarray(wind.w, dtype=jnp.result_type(wind.w, float))
+        w = jnp.broadcast_to(w0[..., None], w0.shape + (3,))
+        n = self._phase_lag()
+        if n is None:
+            return w
+        return w + jnp.broadcast_to(n, w.shape) * jnp.asarray(wind.w_dot)[..., None]
 
     def _relative_wind(self, kin: Kinematics, wind: WindSample, moving: bool):
         """(U_r (...), W_r (..., 3) per force component j = D, L, M, θ (...))."""
@@ -92,7 +101,8 @@ class _QuasiSteadyFamily(AbstractForceModel):
         if moving:
             ydot, zdot, thdot = kin.qdot[..., 0], kin.qdot[..., 1], kin.qdot[..., 2]
             U_r = U_r - ydot
-            W = W - zdot[..., None] + self.aero_centre * self.B * thdot[..., None]
+            arm = jnp.broadcast_to(self.aero_centre * self.B, W.shape)  # scalar or per force (3,) -> (..., 3)
+            W = W - zdot[..., None] + arm * thdot[..., None]
             theta = kin.q[..., 2]
         return U_r, W, theta
 
@@ -135,7 +145,8 @@ class _QuasiSteadyFamily(AbstractForceModel):
         theta = jnp.zeros_like(U + u_eff)
         if moving:
             u_eff = u_eff - kin.qdot[..., 0]
-            W = W - kin.qdot[..., 1][..., None] + self.aero_centre * self.B * kin.qdot[..., 2][..., None]
+            arm = jnp.broadcast_to(self.aero_centre * self.B, W.shape)  # scalar or per force (3,) -> (..., 3)
+            W = W - kin.qdot[..., 1][..., None] + arm * kin.qdot[..., 2][..., None]
             theta = kin.q[..., 2]
         gust = 1 + 2 * u_eff / U
         q = 0.5 * self.rho * U**2 * self.B
@@ -144,41 +155,70 @@ class _QuasiSteadyFamily(AbstractForceModel):
         M = q * self.B * (cM * gust + dM * theta + dM * W[..., 2] / U)
         return jnp.stack([D, L, M], axis=-1)
 
+    def _linear_state_space(self, U, moving: bool) -> SectionStateSpace:
+        """Closed-form realisation of :meth:`_linear` at mean speed U (K17 eq. 6 differentiated by hand):
+        with q = ½ρU²B, row scale r = (1, 1, B), C = C(α0), C′ = C′(α0), a = (C_D′ − C_L, C_L′ + C_D, C_M′):
+        F0 = q r C;  K[:, θ] = q r C′;  C[:, y] = −2q r C/U, C[:, z] = −q r a/U, C[:, θ] = q r a m B/U;
+        B_w[:, u] = 2q r C/U, B_w[:, w] = q r a/U;  B_ẇ[:, ẇ] = q r a n/U (CQS phase lag)."""
+        U = jnp.asarray(U, dtype=float)
+        C = self.coefficients(self.alpha0)
+        dC = self.coefficients.derivative(self.alpha0)
+        r = jnp.stack([jnp.ones_like(self.B), jnp.ones_like(self.B), self.B])
+        q = 0.5 * self.rho * U**2 * self.B
+        a = jnp.stack([dC[0] - C[1], dC[1] + C[0], dC[2]])
+        z = jnp.zeros(3, dtype=jnp.result_type(q, C))
+        Bw = jnp.stack([2 * q * r * C / U, z, q * r * a / U], axis=-1)
+        n = self._phase_lag()
+        Bwd = jnp.zeros((3, 3), z.dtype) if n is None else jnp.stack([z, z, q * r * a * n / U], axis=-1)
+        if moving:
+            K = jnp.stack([z, z, q * r * dC], axis=-1)
+            Cm = jnp.stack([-2 * q * r * C / U, -q * r * a / U, q * r * a * self.aero_centre * self.B / U], axis=-1)
+        else:
+            K = Cm = jnp.zeros((3, 3), z.dtype)
+        return SectionStateSpace(q * r * C, K, Cm, buffeting=Bw, buffeting_rate=Bwd)
+
 
 class Steady(_QuasiSteadyFamily):
     """ST: nonlinear steady buffeting/static forces, no motion dependence (K17 eqs. 2–5 with q̇ = θ = 0)."""
 
-    def forces(self, state, kin, wind):
+    def forces(self, state, t, kin, wind):
         return self._nonlinear(kin, wind, moving=False)
 
-    def valid(self, state, kin, wind):
+    def valid(self, state, t, kin, wind):
         return self._valid(kin, wind, moving=False)
 
 
-class LinearSteady(_QuasiSteadyFamily):
-    """LST: linearised steady forces (K17 eq. 6 without motion terms)."""
+class LinearSteady(_QuasiSteadyFamily, AbstractLinearForceModel):
+    """LST: linearised steady forces (K17 eq. 6 without motion terms); realisation: static and buffeting
+    parts only (K = C = 0)."""
 
-    def forces(self, state, kin, wind):
+    def forces(self, state, t, kin, wind):
         return self._linear(kin, wind, moving=False)
+
+    def state_space(self, U) -> SectionStateSpace:
+        return self._linear_state_space(U, moving=False)
 
 
 class QuasiSteady(_QuasiSteadyFamily):
     """QS: nonlinear quasi-steady forces with relative wind from turbulence and deck motion
     (K17 eqs. 2–5)."""
 
-    def forces(self, state, kin, wind):
+    def forces(self, state, t, kin, wind):
         return self._nonlinear(kin, wind, moving=True)
 
-    def valid(self, state, kin, wind):
+    def valid(self, state, t, kin, wind):
         return self._valid(kin, wind, moving=True)
 
 
-class LinearQuasiSteady(_QuasiSteadyFamily):
+class LinearQuasiSteady(_QuasiSteadyFamily, AbstractLinearForceModel):
     """LQS: quasi-steady forces linearised about α0 and U (K17 eq. 6).  Linear and frequency
-    independent: ``jaxaero.forces.base.linearise`` returns its exact state-space coefficients."""
+    independent: :meth:`state_space` gives its exact coefficients in closed form."""
 
-    def forces(self, state, kin, wind):
+    def forces(self, state, t, kin, wind):
         return self._linear(kin, wind, moving=True)
+
+    def state_space(self, U) -> SectionStateSpace:
+        return self._linear_state_space(U, moving=True)
 
 
 MODELS = {"ST": Steady, "LST": LinearSteady, "QS": QuasiSteady, "LQS": LinearQuasiSteady}

@@ -52,7 +52,6 @@ All angles in radians (``beta_rad``, ``theta_rad``); the models validate at cons
 from __future__ import annotations
 
 import abc
-
 import math
 
 import equinox as eqx
@@ -152,7 +151,11 @@ class AbstractSkewForceModel(AbstractForceModel):
         """Relative wind in the (rotated) section axes, (..., 3), and the deck rotation θ (...)."""
         e_u, e_v, e_w = wind_unit_vectors(self.beta_rad, self.theta_rad)
         Um, u, v, w = (jnp.asarray(a, dtype=float) for a in (wind.U, wind.u, wind.v, wind.w))
-        U = (Um + u)[..., None] * e_u + v[..., None] * e_v + w[..., None] * e_w
+        # explicit broadcasting: speeds (...) and unit vectors (3,) or (..., 3) to one batch shape
+        batch = jnp.broadcast_shapes(Um.shape, u.shape, v.shape, w.shape, e_u.shape[:-1])
+        Uu, v, w = (jnp.broadcast_to(a, batch)[..., None] for a in (Um + u, v, w))
+        e_u, e_v, e_w = (jnp.broadcast_to(e, batch + (3,)) for e in (e_u, e_v, e_w))
+        U = Uu * e_u + v * e_v + w * e_w
         rot = jnp.zeros_like(U[..., 0])
         if self.motion:
             ydot, zdot, thdot = kin.qdot[..., 0], kin.qdot[..., 1], kin.qdot[..., 2]
@@ -176,25 +179,25 @@ class AbstractSkewForceModel(AbstractForceModel):
     def _bvec(self):
         return jnp.stack([self.B**p for p in B_NORMALISATION_POWERS])
 
-    def loads(self, state, kin: Kinematics, wind: WindSample) -> Float[Array, "... 6"]:
+    def loads(self, state, t, kin: Kinematics, wind: WindSample) -> Float[Array, "... 6"]:
         """All six loads (f_x, f_y, f_z [N/m], m_rx, m_ry, m_rz [N·m/m]) in the fixed Ls axes."""
         if not self.linear:
             return self._nonlinear_loads(kin, wind)
         shape = jnp.broadcast_shapes(jnp.shape(wind.U), jnp.shape(wind.u), jnp.shape(self.beta_rad),
                                      kin.q.shape[:-1])
-        wind = WindSample(*(jnp.asarray(a, dtype=float) for a in (wind.U, wind.u, wind.v, wind.w))).broadcast(shape)
+        wind = WindSample.frozen(wind.U, wind.u, wind.v, wind.w).broadcast(shape)
         z = jnp.zeros(shape, dtype=jnp.result_type(wind.U, float))
         z3 = jnp.zeros(shape + (3,), dtype=z.dtype)
 
         def f(u, v, w, q, qd):
-            return self._nonlinear_loads(Kinematics(q, qd, z3), WindSample(wind.U, u, v, w))
+            return self._nonlinear_loads(Kinematics(q, qd, z3), WindSample.frozen(wind.U, u, v, w))
 
         L0, dL = jax.jvp(f, (z, z, z, z3, z3), (wind.u, wind.v, wind.w, kin.q, kin.qdot))
         return L0 + dL
 
-    def forces(self, state, kin: Kinematics, wind: WindSample) -> Float[Array, "... 3"]:
+    def forces(self, state, t, kin: Kinematics, wind: WindSample) -> Float[Array, "... 3"]:
         """(D, L, M) = (f_y, f_z, −m_rx) on the 3-DOF section (module docstring)."""
-        return load_vector_to_section(self.loads(state, kin, wind))
+        return load_vector_to_section(self.loads(state, t, kin, wind))
 
 
 class Skew3D(AbstractSkewForceModel):
@@ -216,7 +219,8 @@ class Skew3D(AbstractSkewForceModel):
         U2 = ux**2 + uy**2 + uz**2
         beta = jnp.arctan2(-ux, uy)
         theta = jnp.arctan2(uz, jnp.sqrt(ux**2 + uy**2))
-        return 0.5 * self.rho * U2[..., None] * self._bvec() * self.coefficients(beta, theta)
+        C = self.coefficients(beta, theta)
+        return 0.5 * self.rho * U2[..., None] * jnp.broadcast_to(self._bvec(), C.shape) * C
 
 
 class Skew2D(AbstractSkewForceModel):
@@ -318,7 +322,7 @@ def linearise_skew(model: AbstractSkewForceModel, U) -> tuple[Linearisation, Flo
     z3 = jnp.zeros(3)
 
     def f(q, qd, uvw):
-        return model._nonlinear_loads(Kinematics(q, qd, z3), WindSample(U, uvw[0], uvw[1], uvw[2]))
+        return model._nonlinear_loads(Kinematics(q, qd, z3), WindSample.frozen(U, uvw[0], uvw[1], uvw[2]))
 
     L0 = f(z3, z3, z3)
     Kq, Cq, Bw = jax.jacfwd(f, argnums=(0, 1, 2))(z3, z3, z3)

@@ -14,31 +14,21 @@ filtered by the admittance χ_jc:
 * ``admittance=AdmittanceRFA`` — states ż_{n,c} = (U/B) e_n (c − z_{n,c}) per wind component, and
   F_b,j = Σ_c Bw_jc [C0_jc c + Σ_n C_{n,jc} (c − z_{n,c})];
 * ``precomputed=PrecomputedBuffeting`` — the FFT method (K17 eq. 16): F_b(t) for a given wind record
-  computed once by :func:`fft_buffeting_forces`, read at the model's clock state (dt/dt = 1, integrated
-  exactly by RK4) and linearly interpolated.  The wind samples then only supply U.
+  computed once by :func:`fft_buffeting_forces`, read at the time t the simulator passes in (protocol v2;
+  the model has no clock of its own) and linearly interpolated.  The wind samples then only supply U.
 
 Static part: ½ρU²(B C_D, B C_L, B² C_M) at α0 when ``coefficients`` are given.
 
-The motion-independent parts are linear in (u, w), so the model is exactly linear; its state-space
-matrices (:meth:`LinearUnsteady.flutter_system`) are those of :class:`jaxaero.flutter.RationalSystem`.
+The motion-independent parts are linear in (u, w), so the model is exactly linear; its realisation
+(:meth:`LinearUnsteady.state_space`, a :class:`~jaxaero.forces.base.SectionStateSpace`) has
+K_a = ½ρU² S A1 T, C_a = ½ρUB S A2 T, M_a = ½ρB² S A3 T, lag rates λ_n = (U/B) d_n and outputs
+E_n = ½ρU² S A_{n+3} T on the lag states ξ_n = T⁻¹ x_n (ξ̇_n = q̇ − λ_n ξ_n), the matrices that
+:class:`jaxaero.flutter.RationalSystem` assembles.
 The coupled simulator hands ``forces`` the previous RK stage's acceleration (the A3 added-mass term).
 
-Time-domain MBM (K17 §2.4): :func:`mode_by_mode` — for a section whose DOFs are its modes, the forces
-due to DOF j's motion use the FDs frozen at that DOF's still-air frequency, K_j = 2π f_j B/U (a
-column-wise secant MQS, :class:`~jaxaero.forces.corrected.ModifiedQuasiSteady`); ``coupled=False``
-keeps only the diagonal (each mode its own self-excited force).
-
-Time-domain CMBM (K17 §2.4, eq. 14): :func:`complex_mode_by_mode` — a frequency-independent linear
-self-excited model at mean speed U whose state matrix has, exactly, the complex modes of the
-frequency-dependent system: the p-k eigenvalue λ_j and eigenvector ψ_j of every structural mode (each at
-its own in-wind frequency, tracked from low speed), assembled as X = Re[Ψ Λ Ψ⁻¹] with the conjugate
-pairs.  Because every ψ_j = (φ_j, λ_j φ_j), X is again a second-order (companion) matrix
-[[0, I], [−M⁻¹K_s, −M⁻¹C_s]], so it defines modal aerodynamic matrices K_a = K + M X₂₁, C_a = C + M X₂₂
-that act like any section force model in the simulator (``method="complex-modes"``, default).  Its
-damping crosses zero exactly where the p-k damping does (K17: "the CMBM model has the same complex modal
-properties as the full frequency-independent system").  ``method="columns"`` instead freezes column j of
-the modal aerodynamic matrix at mode j's in-wind frequency, the assembly of
-:func:`jaxaero.flutter.cmbm_flutter` (same eigenvalues as that sweep).
+The time-domain MBM and CMBM force models (K17 §2.4) are built by
+:func:`jaxaero.flutter.mode_by_mode` and :func:`jaxaero.flutter.complex_mode_by_mode` (they need the
+flutter analysis, which sits above the force models).
 """
 
 from __future__ import annotations
@@ -51,15 +41,14 @@ from jaxtyping import Array, Float
 from .._validate import check_finite, check_positive
 from ..aero.rational import AdmittanceRFA, RationalFunctionApproximation
 from ..aero.static import AbstractStaticCoefficients
-from .base import AbstractForceModel, Kinematics, WindSample
+from ..conventions import reduced_frequency
+from .base import AbstractLinearForceModel, Kinematics, SectionStateSpace, WindSample
 
 __all__ = [
     "LinearUnsteady",
     "PrecomputedBuffeting",
     "buffeting_matrix",
-    "complex_mode_by_mode",
     "fft_buffeting_forces",
-    "mode_by_mode",
 ]
 
 
@@ -69,20 +58,22 @@ def buffeting_matrix(coefficients: AbstractStaticCoefficients, alpha0, U, B, rho
     dC = coefficients.derivative(jnp.asarray(alpha0, dtype=float))
     q = 0.5 * rho * U * B
     z = jnp.zeros_like(C[0])
-    return q * jnp.stack(
+    M = jnp.stack(
         [
             jnp.stack([2 * C[0], z, dC[0] - C[1]]),
             jnp.stack([2 * C[1], z, dC[1] + C[0]]),
             B * jnp.stack([2 * C[2], z, dC[2]]),
         ]
     )
+    q, M = jnp.broadcast_arrays(q, M)  # explicit: a batched U (..., 1, 1) against (3, 3)
+    return q * M
 
 
 class PrecomputedBuffeting(eqx.Module):
     """Buffeting forces sampled at t_k = k·dt (k = 0 … n−1): ``F`` (n, 3) or (n, nodes, 3) in N/m."""
 
     dt: float = eqx.field(static=True)
-    F: Float[Array, "n ... 3"]
+    F: Float[Array, "n ... 3"] = eqx.field(converter=jnp.asarray)
 
     def __check_init__(self):
         check_positive("dt", self.dt, "PrecomputedBuffeting.")
@@ -138,14 +129,17 @@ def fft_buffeting_forces(
     n = u.size
     m = int(2 ** np.ceil(np.log2(2 * n))) if pad else n
     omega = 2 * np.pi * np.fft.rfftfreq(m, dt)
-    p = 1j * omega * B / U
+    p = 1j * np.asarray(reduced_frequency(omega, U, B))
     chi = np.asarray(admittance(jnp.asarray(p)))
     chi_neg = np.asarray(admittance(jnp.asarray(-p)))
     if chi.shape != p.shape + (3, 3):
         raise ValueError(f"fft_buffeting_forces: admittance must return (..., 3, 3), got {chi.shape}")
     err = np.max(np.abs(chi_neg - np.conj(chi)))
     if not np.isfinite(err) or err > hermitian_tol * max(1.0, np.max(np.abs(chi))):
-        raise ValueError(f"fft_buffeting_forces: admittance violates Hermitian symmetry χ(−iK) = conj χ(iK) (max error {err:.3g})")
+        raise ValueError(
+            f"fft_buffeting_forces: admittance violates Hermitian "
+            f"symmetry χ(−iK) = conj χ(iK) (max error {err:.3g})"
+        )
     if np.max(np.abs(chi[0].imag)) > hermitian_tol:
         raise ValueError(f"fft_buffeting_forces: admittance at K = 0 must be real, got {chi[0]}")
     if causality_tol is not None:
@@ -154,7 +148,10 @@ def fft_buffeting_forces(
         e_neg = np.sum(h[m // 2:] ** 2, axis=0)
         frac = np.max(np.where(e_tot > 0, e_neg / np.where(e_tot > 0, e_tot, 1), 0))
         if frac > causality_tol:
-            raise ValueError(f"fft_buffeting_forces: admittance is not causal (negative-time energy fraction {frac:.3g})")
+            raise ValueError(
+                f"fft_buffeting_forces: admittance is not causal "
+                f"(negative-time energy fraction {frac:.3g})"
+            )
     Uh = np.fft.rfft(u, n=m)
     Wh = np.fft.rfft(w, n=m)
     Bw = np.asarray(Bw)
@@ -162,7 +159,7 @@ def fft_buffeting_forces(
     return jnp.asarray(np.fft.irfft(Fh, n=m, axis=0)[:n])
 
 
-class LinearUnsteady(AbstractForceModel):
+class LinearUnsteady(AbstractLinearForceModel):
     """LU model (module docstring).
 
     Fields:
@@ -202,7 +199,10 @@ class LinearUnsteady(AbstractForceModel):
         if self.coefficients is not None and not isinstance(self.coefficients, AbstractStaticCoefficients):
             raise ValueError(f"{where}coefficients must be AbstractStaticCoefficients or None")
         if self.admittance is not None and not isinstance(self.admittance, AdmittanceRFA):
-            raise ValueError(f"{where}admittance must be an AdmittanceRFA or None, got {type(self.admittance).__name__}")
+            raise ValueError(
+                f"{where}admittance must be an AdmittanceRFA "
+                f"or None, got {type(self.admittance).__name__}"
+            )
         if self.admittance is not None and self.precomputed is not None:
             raise ValueError(f"{where}give either admittance (RFA states) or precomputed (FFT), not both")
         if self.admittance is not None and self.coefficients is None:
@@ -217,8 +217,6 @@ class LinearUnsteady(AbstractForceModel):
             c = jnp.stack([wind.u, wind.v, wind.w], axis=-1) * jnp.ones(lead + (3,), dtype)
             # start on the wind's current value (no start-up transient of the filters)
             st["z"] = jnp.broadcast_to(c[..., None, :], lead + (self.admittance.n_lags, 3))
-        if self.precomputed is not None:
-            st["t"] = jnp.zeros((), dtype)
         return st
 
     def _scales(self):
@@ -227,33 +225,35 @@ class LinearUnsteady(AbstractForceModel):
         T = jnp.stack([1 / self.B, 1 / self.B, one])
         return S, T
 
-    def state_derivative(self, state, kin: Kinematics, wind: WindSample):
+    def state_derivative(self, state, t, kin: Kinematics, wind: WindSample):
         _, T = self._scales()
         U = jnp.asarray(wind.U)[..., None, None]
-        out = {"x": (kin.qdot * T)[..., None, :] - (U / self.B) * self.rfa.d[:, None] * state["x"]}
+        Tq = jnp.broadcast_to(T, kin.qdot.shape)  # explicit (3,) -> (..., 3), as below for the lag rates
+        x = state["x"]
+        out = {"x": (kin.qdot * Tq)[..., None, :] - (U / self.B) * jnp.broadcast_to(self.rfa.d[:, None], x.shape) * x}
         if "z" in state:
+            z = state["z"]
             c = jnp.stack([wind.u, wind.v, wind.w], axis=-1)[..., None, :]
-            out["z"] = (U / self.B) * self.admittance.e[:, None] * (c - state["z"])
-        if "t" in state:
-            out["t"] = jnp.ones_like(state["t"])
+            out["z"] = (U / self.B) * jnp.broadcast_to(self.admittance.e[:, None], z.shape) * (c - z)
         return out
 
-    def self_excited(self, state, kin: Kinematics, wind: WindSample):
+    def self_excited(self, state, t, kin: Kinematics, wind: WindSample):
         S, T = self._scales()
         U = jnp.asarray(wind.U)[..., None]
         A = self.rfa.A
         mv = lambda M, v: jnp.einsum("ij,...j->...i", M, v)
+        Tb = jnp.broadcast_to(T, kin.q.shape)  # explicit (3,) -> (..., 3)
         Fh = (
-            mv(A[0], kin.q * T)
-            + (self.B / U) * mv(A[1], kin.qdot * T)
-            + (self.B / U) ** 2 * mv(A[2], kin.qddot * T)
+            mv(A[0], kin.q * Tb)
+            + (self.B / U) * mv(A[1], kin.qdot * Tb)
+            + (self.B / U) ** 2 * mv(A[2], kin.qddot * Tb)
             + jnp.einsum("nij,...nj->...i", A[3:], state["x"])
         )
-        return 0.5 * self.rho * U**2 * S * Fh
+        return 0.5 * self.rho * U**2 * jnp.broadcast_to(S, Fh.shape) * Fh
 
-    def buffeting(self, state, kin: Kinematics, wind: WindSample):
-        if "t" in state:
-            return jnp.broadcast_to(self.precomputed(state["t"]), kin.q.shape)
+    def buffeting(self, state, t, kin: Kinematics, wind: WindSample):
+        if self.precomputed is not None:
+            return jnp.broadcast_to(self.precomputed(t), kin.q.shape)
         if self.coefficients is None:
             return jnp.zeros_like(kin.q)
         U = jnp.asarray(wind.U)
@@ -270,127 +270,39 @@ class LinearUnsteady(AbstractForceModel):
             return jnp.zeros(shape)
         S, _ = self._scales()
         C = self.coefficients(self.alpha0)
-        return 0.5 * self.rho * jnp.asarray(wind.U)[..., None] ** 2 * S * C * jnp.ones(shape)
+        U2, S, C, one = jnp.broadcast_arrays(jnp.asarray(wind.U)[..., None] ** 2, S, C, jnp.ones(shape))  # explicit
+        return 0.5 * self.rho * U2 * S * C * one
 
-    def forces(self, state, kin: Kinematics, wind: WindSample):
-        return self.self_excited(state, kin, wind) + self.buffeting(state, kin, wind) + self.static(wind, kin.q.shape)
+    def forces(self, state, t, kin: Kinematics, wind: WindSample):
+        return (self.self_excited(state, t, kin, wind) + self.buffeting(state, t, kin, wind)
+                + self.static(wind, kin.q.shape))
 
     # -- linear structure --------------------------------------------------------------------------
     def transfer(self, K) -> Array:
         """Dimensionless self-excited transfer Q(iK) (K.shape + (3, 3)) of the realisation."""
         return self.rfa(1j * jnp.asarray(K, dtype=float))
 
-    def flutter_system(self, structure):
-        """The :class:`jaxaero.flutter.RationalSystem` of this model on ``structure`` (same matrices)."""
-        from ..flutter import RationalSystem
+    def state_space(self, U) -> SectionStateSpace:
+        """Realisation at mean speed ``U`` (module docstring).  ``static`` and ``buffeting`` (the
+        quasi-steady B_w) are those of ``coefficients`` (zero without); an ``admittance`` RFA or
+        ``precomputed`` FFT forces are not part of it (the frequency-domain admittance is applied
+        separately)."""
+        U = jnp.asarray(U, dtype=float)
+        S, T = self._scales()
+        A = S[None, :, None] * self.rfa.A * T[None, None, :]
+        q = 0.5 * self.rho
+        K, C, M = q * U**2 * A[0], q * U * self.B * A[1], q * self.B**2 * A[2]
+        E = q * U**2 * A[3:]
+        lam = (U / self.B) * self.rfa.d
+        if self.coefficients is None:
+            F0, Bw = jnp.zeros(3, K.dtype), jnp.zeros((3, 3), K.dtype)
+        else:
+            F0 = q * U**2 * S * self.coefficients(self.alpha0)
+            Bw = buffeting_matrix(self.coefficients, self.alpha0, U, self.B, self.rho)
+        return SectionStateSpace(F0, K, C, M, lam, E, Bw)
 
-        return RationalSystem(structure, self.rfa, self.B, self.rho)
-
-
-def mode_by_mode(derivatives, U, frequency_hz, B, rho=1.225, coupled: bool = False):
-    """Time-domain MBM force model at mean speed ``U`` (module docstring): FD columns frozen at
-    K_j = 2π f_j B/U for the section DOFs (y, z, θ) with still-air frequencies ``frequency_hz`` (3,)
-    (a DOF without a mode: any positive value, its column is unused).  Returns a
-    :class:`~jaxaero.forces.corrected.ModifiedQuasiSteady` (its ``rfa()`` gives the flutter system)."""
-    from ..aero.rational import fd_to_matrices
-    from .corrected import ModifiedQuasiSteady
-
-    f = np.asarray(frequency_hz, dtype=float).reshape(-1)
-    if f.shape != (3,) or not np.all(np.isfinite(f)) or np.any(f <= 0):
-        raise ValueError(f"mode_by_mode: frequency_hz must be 3 finite values > 0 (y, z, θ), got {frequency_hz}")
-    if not float(U) > 0:
-        raise ValueError(f"mode_by_mode: U must be > 0, got {U}")
-    K = 2 * np.pi * f * float(B) / float(U)
-    S, D = (np.asarray(a) for a in fd_to_matrices(derivatives(jnp.asarray(K))))  # (3 K, 3, 3)
-    cols = np.arange(3)
-    stiff = (K**2)[None, :] * S[cols, :, cols].T  # column j from the FDs at K_j
-    damp = K[None, :] * D[cols, :, cols].T
-    if not coupled:
-        stiff, damp = np.diag(np.diag(stiff)), np.diag(np.diag(damp))
-    return ModifiedQuasiSteady(stiff, damp, B, rho)
-
-
-def _section_mqs(structure, Ka, Ca, U, B, rho):
-    """The :class:`~jaxaero.forces.corrected.ModifiedQuasiSteady` section model whose modal matrices on
-    the one-node ``structure`` are (Ka, Ca): section K = P Ka Pᵀ / w with P = Φ(ΦᵀΦ)⁻¹."""
-    from .corrected import ModifiedQuasiSteady
-
-    phi = jnp.asarray(structure.mode_shapes)[0]  # (3, m)
-    w = jnp.asarray(structure.weights)[0]
-    P = phi @ jnp.linalg.inv(phi.T @ phi)
-    Ks, Cs = P @ Ka @ P.T / w, P @ Ca @ P.T / w
-    S = jnp.asarray([B, B, B**2])
-    T = jnp.asarray([1 / B, 1 / B, 1.0])
-    scale = 0.5 * rho * U**2 * S[:, None] * T[None, :]
-    return ModifiedQuasiSteady(Ks / scale, Cs * U / (B * scale), B, rho)
-
-
-def complex_mode_by_mode(system, U, *, method: str = "complex-modes", n_sweep: int = 60, n_iter: int = 8):
-    """Time-domain CMBM force model at mean speed ``U`` (m/s) (module docstring; K17 §2.4, eq. 14).
-
-    Args:
-        system: a one-node :class:`jaxaero.flutter.DerivativeSystem` (a section: its FDs, structure,
-            B, ρ); the complex modes are those of this structure.
-        U: mean wind speed (m/s) > 0.
-        method: ``"complex-modes"`` (exact complex modal properties, p-k eigenpairs) or ``"columns"``
-            (column-wise in-wind frequencies, as :func:`jaxaero.flutter.cmbm_flutter`).
-        n_sweep: speeds from U/n_sweep to U along which the modes are tracked (mode identity).
-        n_iter: frequency iterations per speed.
-
-    Returns:
-        a :class:`~jaxaero.forces.corrected.ModifiedQuasiSteady` (self-excited forces only; add the
-        buffeting forces, e.g. by the FFT method, separately), whose ``rfa()`` gives its flutter system.
-
-    Raises ValueError for a multi-node structure, an unknown method, U <= 0, a mode without an
-    oscillatory root at U (overdamped, e.g. past divergence) or FDs read outside their table.
-    The assembly runs eagerly in NumPy at a concrete U (not jit-able, not differentiable with respect
-    to U or the FDs); the returned model itself is an ordinary differentiable force model.
-    """
-    from ..flutter import (
-        DerivativeSystem,
-        _table_range,
-        mode_wise_aero,
-        mode_wise_sweep,
-        pk_refine,
-        pk_sweep,
-    )
-
-    if not isinstance(system, DerivativeSystem):
-        raise ValueError(f"complex_mode_by_mode: system must be a DerivativeSystem, got {type(system).__name__}")
-    st = system.structure
-    if st.n_nodes != 1:
-        raise ValueError(f"complex_mode_by_mode: needs a one-node section structure, got {st.n_nodes} nodes")
-    if method not in ("complex-modes", "columns"):
-        raise ValueError(f"complex_mode_by_mode: method must be 'complex-modes' or 'columns', got {method!r}")
-    if not float(U) > 0:
-        raise ValueError(f"complex_mode_by_mode: U must be > 0, got {U}")
-    Us = jnp.linspace(float(U) / n_sweep, float(U), n_sweep)
-    n = st.n_modes
-    if method == "columns":
-        sw = mode_wise_sweep(system, Us, cmbm=True, n_iter=n_iter, coupled=True)
-        lam = np.asarray(sw.eigenvalues[-1])
-    else:
-        sw = pk_sweep(system, Us, n_iter=n_iter)
-        lam, V, res = pk_refine(system, jnp.asarray(float(U)), jnp.imag(sw.eigenvalues[-1]), sw.eigenvectors[-1])
-        lam, V, res = np.asarray(lam), np.asarray(V), np.asarray(res)
-        if not np.all(res < 1e-6):
-            raise ValueError(
-                f"complex_mode_by_mode: at U = {float(U)} m/s the p-k iteration of mode(s) {np.flatnonzero(res >= 1e-6).tolist()} "
-                f"did not converge (residuals {res}); such a branch usually has no oscillatory p-k root there "
-                "(overdamped, e.g. heave close to coupled flutter), and CMBM is undefined for it")
-        Kj = float(system.B) * lam.imag / float(U)
-        Kmin, Kmax = (float(k) for k in _table_range(system.derivatives))
-        if np.any((Kj < Kmin) | (Kj > Kmax)):
-            raise ValueError(f"complex_mode_by_mode: at U = {float(U)} m/s the modes' reduced frequencies {Kj} leave the FD table [{Kmin}, {Kmax}]")
-    if not np.all(np.isfinite(lam)) or np.any(lam.imag <= 0):
-        raise ValueError(f"complex_mode_by_mode: at U = {float(U)} m/s not every mode has an oscillatory root (eigenvalues {lam})")
-    if method == "columns":
-        Ka, Ca = mode_wise_aero(system, float(U), jnp.asarray(lam.imag), coupled=True)
-    else:
-        Psi = np.concatenate([V, V.conj()], axis=1)
-        if np.linalg.cond(Psi) > 1e10:
-            raise ValueError(f"complex_mode_by_mode: the complex modes at U = {float(U)} m/s are (nearly) parallel (cond {np.linalg.cond(Psi):.3g}); CMBM is undefined there")
-        X = np.real(Psi @ np.diag(np.concatenate([lam, lam.conj()])) @ np.linalg.inv(Psi))
-        Mm, Km, Cm = (np.asarray(a) for a in (st.mass_matrix(), st.stiffness_matrix(), st.damping_matrix()))
-        Ka, Ca = Km + Mm @ X[n:, :n], Cm + Mm @ X[n:, n:]
-    return _section_mqs(st, jnp.asarray(Ka), jnp.asarray(Ca), float(U), system.B, system.rho)
+    def lag_states(self, state):
+        """The realisation's lag states ξ_n = T⁻¹ x_n (..., N, 3) (units of q) of a model state."""
+        _, T = self._scales()
+        x = state["x"]
+        return x / jnp.broadcast_to(T, x.shape)

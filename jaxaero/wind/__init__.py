@@ -1,8 +1,10 @@
 """Wind inputs: mean wind plus deterministic gusts (harmonics, user time series), turbulence spectra
 and coherence, multi-point stochastic fields (spectral representation) and LF/HF band splitting.
 
-Every wind plugs into the same :class:`AbstractWind` interface; stochastic fields are generated as
-:class:`TimeSeriesWind` records by :class:`SpectralRepresentation`.
+Every wind plugs into the same :class:`AbstractWind` interface: it defines ``components(t)`` and its
+``evaluate(t)`` returns a :class:`~jaxaero.kinematics.WindSample` with the exact rates (u̇, v̇, ẇ) by
+forward-mode AD in t.  Stochastic fields are generated as :class:`TimeSeriesWind` records by
+:class:`SpectralRepresentation`, band-split records by :func:`split_wind`, so they carry rates too.
 """
 
 from .coherence import (

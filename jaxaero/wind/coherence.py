@@ -62,7 +62,7 @@ def exponential_coherence(f: ArrayLike, separation: ArrayLike, U, decay) -> Floa
     check_nonnegative("decay", decay, where)
     f = jnp.asarray(f, dtype=float)
     d = jnp.asarray(separation, dtype=float)
-    a = jnp.asarray(decay, float) * d * (jnp.abs(f)[..., None] / U)
+    a = jnp.broadcast_to(jnp.asarray(decay, float), d.shape) * d * (jnp.abs(f)[..., None] / U)
     return jnp.exp(-_safe_norm(a))
 
 
@@ -100,8 +100,9 @@ class DavenportCoherence(AbstractCoherence):
     def __call__(self, f, U, separation):
         check_positive("U", U, "DavenportCoherence: ")
         d = _safe_norm(jnp.asarray(separation, dtype=float))
-        f = jnp.abs(jnp.asarray(f, dtype=float))
-        return jnp.exp(-self.decay * (f * d / U)[..., None])
+        f, d = jnp.broadcast_arrays(jnp.abs(jnp.asarray(f, dtype=float)), d)  # explicit: f (...) vs pairs
+        x = (f * d / U)[..., None]
+        return jnp.exp(-jnp.broadcast_to(self.decay, x.shape[:-1] + (3,)) * x)
 
 
 class ExponentialCoherence(AbstractCoherence):
@@ -129,7 +130,10 @@ class ExponentialCoherence(AbstractCoherence):
         check_positive("U", U, "ExponentialCoherence: ")
         d = jnp.asarray(separation, dtype=float)[..., None, :]  # (..., 1 comp, 3 dirs)
         f = jnp.abs(jnp.asarray(f, dtype=float))[..., None, None]
-        return jnp.exp(-_safe_norm(self.decay * d * f / U))
+        batch = jnp.broadcast_shapes(d.shape[:-2], f.shape[:-2])  # explicit broadcasting to one rank
+        decay = jnp.broadcast_to(self.decay, batch + (3, 3))
+        d, f = jnp.broadcast_to(d, batch + (1, 3)), jnp.broadcast_to(f, batch + (1, 1))
+        return jnp.exp(-_safe_norm(decay * d * f / U))
 
 
 def node_positions(coordinates) -> np.ndarray:

@@ -1,7 +1,11 @@
 """Deterministic wind: mean speed plus harmonic gusts or a user-supplied time series.
 
-Every wind is an ``eqx.Module`` with ``evaluate(t) -> WindSample`` (pure in the time ``t`` [s]), so the
-simulator can sample it at Runge–Kutta stage times and ``vmap`` over its fields (e.g. mean speeds).
+Every wind is an ``eqx.Module`` that defines ``components(t) -> (U, u, v, w)`` (pure in the time ``t``
+[s]); the concrete :meth:`AbstractWind.evaluate` turns it into a :class:`~jaxaero.kinematics.WindSample`
+that always carries the rates u̇, v̇, ẇ, computed once, exactly, by forward-mode differentiation of
+``components`` in t (``jax.jvp``: the exact derivative of a time series' interpolant, the analytic one of
+a harmonic gust).  The simulator samples winds at Runge–Kutta stage times and can ``vmap`` over their
+fields (e.g. mean speeds); a force model never needs a wrapper to see the rates.
 Components: u along the mean wind, v along the span, w vertical (up), m/s.  A vertical gust expressed
 as an angle uses w = U tan(angle): D10's "w/V = 1°" is an angle amplitude of 1°.
 """
@@ -11,20 +15,28 @@ from __future__ import annotations
 import abc
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
 from .._validate import check_finite, check_nonnegative, check_positive, check_shape
-from ..forces.base import WindSample
+from ..kinematics import WindSample
 
 
 class AbstractWind(eqx.Module):
     """Wind at the deck as a function of time."""
 
     @abc.abstractmethod
+    def components(self, t) -> tuple[Array, Array, Array, Array]:
+        """(U, u, v, w) in m/s at time ``t`` (s); each of shape () or (n_nodes,); differentiable in t."""
+
     def evaluate(self, t) -> WindSample:
-        """Wind sample at time ``t`` (s); fields of shape () or (n_nodes,)."""
+        """The wind sample at time ``t`` (s) with its exact rates (u̇, v̇, ẇ) = d(u, v, w)/dt (m/s²),
+        by one forward-mode JVP of :meth:`components` in t."""
+        t = jnp.asarray(t, dtype=jnp.result_type(t, float))
+        (U, u, v, w), (_, ud, vd, wd) = jax.jvp(self.components, (t,), (jnp.ones_like(t),))
+        return WindSample(U, u, v, w, ud, vd, wd)
 
     def check_covers(self, t_end: float) -> None:
         """Raise if the wind is not defined on [0, t_end]; analytic winds are defined everywhere."""
@@ -41,9 +53,9 @@ class SteadyWind(AbstractWind):
     def __check_init__(self):
         check_nonnegative("U", self.U, "SteadyWind.")
 
-    def evaluate(self, t) -> WindSample:
+    def components(self, t):
         z = jnp.zeros_like(self.U)
-        return WindSample(self.U, z, z, z)
+        return self.U, z, z, z
 
 
 class HarmonicWind(AbstractWind):
@@ -84,15 +96,17 @@ class HarmonicWind(AbstractWind):
         for name in ("u_amplitude", "w_amplitude", "u_phase", "w_phase"):
             check_finite(name, getattr(self, name), where)
 
-    def evaluate(self, t) -> WindSample:
+    def components(self, t):
         arg = 2 * jnp.pi * self.frequency_hz * t
         u = jnp.sum(self.u_amplitude * jnp.cos(arg + self.u_phase))
         w = jnp.sum(self.w_amplitude * jnp.cos(arg + self.w_phase))
-        return WindSample(self.U, u, jnp.zeros_like(u), w)
+        return self.U, u, jnp.zeros_like(u), w
 
 
 class TimeSeriesWind(AbstractWind):
     """User-supplied fluctuations sampled at t_k = k·dt (k = 0 … n−1), linearly interpolated in time.
+    The rates of a sample are the exact derivative of the interpolant, (x_{k+1} − x_k)/dt on
+    [t_k, t_{k+1}) (and on the closed last interval).
 
     Fields: ``U`` mean speed (m/s; scalar or (n_nodes,)), ``dt`` sample interval (s), ``u``, ``v``, ``w``
     arrays of shape (n,) or (n, n_nodes) in m/s.  Evaluating outside [0, (n−1)dt] is an error: the
@@ -137,16 +151,16 @@ class TimeSeriesWind(AbstractWind):
                 f"TimeSeriesWind: record covers [0, {self.duration}] s but the run needs t up to {t_end} s"
             )
 
-    def evaluate(self, t) -> WindSample:
+    def components(self, t):
         n = self.u.shape[0]
-        s = jnp.clip(t / self.dt, 0.0, n - 1.0)
+        s = t / self.dt  # not clipped: the slope is exact up to and at the last sample (coverage is checked)
         i = jnp.clip(jnp.floor(s).astype(int), 0, n - 2)
         a = s - i
 
         def lerp(x):
             return (1 - a) * x[i] + a * x[i + 1]
 
-        return WindSample(self.U, lerp(self.u), lerp(self.v), lerp(self.w))
+        return self.U, lerp(self.u), lerp(self.v), lerp(self.w)
 
 
 __all__ = ["AbstractWind", "SteadyWind", "HarmonicWind", "TimeSeriesWind"]

@@ -15,6 +15,7 @@ import math
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ..conventions import frequency_from_reduced_velocity
 from .deterministic import TimeSeriesWind
 
 __all__ = ["band_split", "split_wind", "cutoff_from_reduced_velocity", "lowpass_transfer"]
@@ -25,7 +26,7 @@ def cutoff_from_reduced_velocity(U, B, vstar) -> float:
     for name, v in (("U", U), ("B", B), ("vstar", vstar)):
         if not (float(v) > 0) or not math.isfinite(float(v)):
             raise ValueError(f"cutoff_from_reduced_velocity: {name} must be > 0, got {v!r}")
-    return float(U) / (float(vstar) * float(B))
+    return float(frequency_from_reduced_velocity(float(vstar), float(U), float(B)))
 
 
 def _check_cut(f_cut, width, dt, n):

@@ -176,7 +176,8 @@ class AbstractSpectrum(eqx.Module):
 
     def sigma(self, U) -> Float[Array, "... 3"]:
         """Standard deviations σ_i = I_i U (m/s), shape ``U.shape + (3,)``."""
-        return jnp.asarray(U, dtype=float)[..., None] * self.intensity
+        U = jnp.asarray(U, dtype=float)
+        return U[..., None] * jnp.broadcast_to(self.intensity, U.shape + (3,))
 
     def variance(self, U) -> Float[Array, "... 3"]:
         """Variances σ_i² (m²/s²) = ∫_0^∞ S_i df, shape ``U.shape + (3,)``."""
@@ -195,7 +196,8 @@ class AbstractSpectrum(eqx.Module):
     def normalised_psd(self, f: ArrayLike, U) -> Float[Array, "... 3"]:
         """``f S_i(f) / σ_i²`` (dimensionless), as plotted in C22 Fig. 4."""
         f = jnp.asarray(f, dtype=float)
-        return f[..., None] * self.one_sided_psd_hz(f, U) / self.variance(U)
+        S = self.one_sided_psd_hz(f, U)
+        return f[..., None] * S / jnp.broadcast_to(self.variance(U), S.shape)
 
 
 def _check_spectrum_fields(obj, where, names):
@@ -225,11 +227,12 @@ class VonKarmanSpectrum(AbstractSpectrum):
     def one_sided_psd_hz(self, f, U):
         U = _check_U(U, "VonKarmanSpectrum.one_sided_psd_hz: ")
         f = _check_f(f)[..., None]
-        x = f * self.length_scale / U
+        L = jnp.broadcast_to(self.length_scale, f.shape[:-1] + (3,))  # explicit (3,) -> f.shape + (3,)
+        x = f * L / U
         g_u = 4.0 / (1.0 + 70.8 * x**2) ** (5.0 / 6.0)
         g_vw = 4.0 * (1.0 + 755.2 * x**2) / (1.0 + 283.2 * x**2) ** (11.0 / 6.0)
-        g = jnp.where(jnp.arange(3) == 0, g_u, g_vw)
-        return self.variance(U) * g * self.length_scale / U
+        g = jnp.where(jnp.broadcast_to(jnp.arange(3) == 0, x.shape), g_u, g_vw)
+        return jnp.broadcast_to(self.variance(U), x.shape) * g * L / U
 
 
 class N400Spectrum(AbstractSpectrum):
@@ -262,8 +265,10 @@ class N400Spectrum(AbstractSpectrum):
     def one_sided_psd_hz(self, f, U):
         U = _check_U(U, "N400Spectrum.one_sided_psd_hz: ")
         f = _check_f(f)[..., None]
-        x = f * self.length_scale / U
-        return self.variance(U) * (self.length_scale / U) * self.A / (1.0 + 1.5 * self.A * x) ** (5.0 / 3.0)
+        # explicit broadcasting of the (3,) fields to f.shape + (3,)
+        L, A, var = (jnp.broadcast_to(a, f.shape[:-1] + (3,)) for a in (self.length_scale, self.A, self.variance(U)))
+        x = f * L / U
+        return var * (L / U) * A / (1.0 + 1.5 * A * x) ** (5.0 / 3.0)
 
 
 class KaimalSpectrum(AbstractSpectrum):
@@ -296,7 +301,7 @@ class KaimalSpectrum(AbstractSpectrum):
             ],
             axis=-1,
         )
-        return self.variance(U) * g * self.height / U
+        return jnp.broadcast_to(self.variance(U), g.shape) * g * self.height / U
 
 
 #: C22 Table 1: wind-simulation parameters of the Bjørnafjord case (Z = 14.5 m).  ``decay[i][j]`` is

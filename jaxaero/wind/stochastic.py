@@ -39,10 +39,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.fft
-from jaxtyping import Array, Float, PRNGKeyArray
+from jaxtyping import Array, Float, Int, PRNGKeyArray
 
 from .._validate import check_positive
-from .coherence import AbstractCoherence, node_positions
+from .coherence import AbstractCoherence, coherence_matrix, node_positions
 from .deterministic import TimeSeriesWind
 from .spectra import COMPONENTS, AbstractSpectrum
 
@@ -185,13 +185,11 @@ class SpectralRepresentation(eqx.Module):
     def target_cross_spectrum(self, f, U) -> Float[Array, "... 3 n n"]:
         """Target one-sided CSD matrices in Hz, (f.shape..., 3, n, n) [(m/s)²/Hz] (components (u, v, w),
         uncorrelated with each other)."""
-        from .coherence import coherence_matrix
-
         S = self.spectrum.one_sided_psd_hz(f, U)  # (..., 3)
         return S[..., :, None, None] * coherence_matrix(self.coherence, f, U, self.positions)
 
     # --- amplitudes ------------------------------------------------------------------------------
-    def _column_amplitudes(self, U, m_index, comp: int):
+    def _column_amplitudes(self, U, m_index, comp: int | Int[Array, ""]):
         """sqrt(2Δf)·H_{:, m}(f_{m, :}) for component ``comp``: (N, n_nodes) and min eigenvalue (N,)."""
         n = self.n_nodes
         dtype = self.positions.dtype
@@ -214,7 +212,7 @@ class SpectralRepresentation(eqx.Module):
         return jnp.stack(out)
 
     # --- sampling --------------------------------------------------------------------------------
-    def _component(self, key, U, comp: int):
+    def _component(self, key, U, comp: int | Int[Array, ""]):
         n, N, M = self.n_nodes, self.n_frequencies, self.n_fft
         dtype = self.positions.dtype
         phases = jax.random.uniform(key, (n, N), dtype=dtype, maxval=2 * jnp.pi)

@@ -1,12 +1,14 @@
-"""``jaxaero buffet CASE --samples N --speeds U1 U2 … [--json]``: buffeting of a case in turbulent wind.
+"""``jaxaero buffet CASE --samples N --speeds U1 U2 … [--model M] [--json]``: buffeting of a case in
+turbulent wind.
 
 For every mean speed: the frequency-domain σ of (y, z, θ) (:func:`jaxaero.buffeting.buffeting_response`,
 the case's force model linearised, unit or Davenport/Sears admittance, self-excited forces from the
 model's motion terms or — ``--self-excited fd`` — from the case's flutter derivatives) and the Monte Carlo
-ensemble σ with its 95 % interval and per-member statuses (:func:`jaxaero.ensemble.run_ensemble`).
-Turbulence: von Kármán with intensities/length scales from the flags (defaults K17 §4: I_u 12 %,
+ensemble σ with its 95 % interval and per-member statuses (:func:`jaxaero.ensemble.run_ensemble`; in
+JSON ``status`` is ``{RESULTS name: count}``).  ``--model`` takes any registered force model
+(:func:`jaxaero.forces.registry.names`); per-speed models (CQS, MQS, MBM, CMBM) are built once per
+speed.  Turbulence: von Kármán with intensities/length scales from the flags (defaults K17 §4: I_u 12 %,
 I_w 6 %, L_u 140 m, L_w 56 m), Davenport coherence.  Section cases only (one node) for the ensemble.
-The lead registers :func:`add_subparser` in ``jaxaero.cli``.
 """
 
 from __future__ import annotations
@@ -14,13 +16,32 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
+
+from ..buffeting import (
+    BuffetingAerodynamics,
+    DavenportAdmittance,
+    FlutterDerivativeSelfExcited,
+    NoSelfExcited,
+    SearsAdmittance,
+    UnitAdmittance,
+    buffeting_response,
+)
+from ..ensemble import run_ensemble
+from ..forces import registry
+from ..io import load_case, per_speed
+from ..wind import DavenportCoherence, SpectralRepresentation, VonKarmanSpectrum
+
+__all__ = ["add_subparser", "run"]
+
 
 def add_subparser(subparsers):
     p = subparsers.add_parser("buffet", help="frequency-domain and Monte Carlo buffeting of a case")
     p.add_argument("case", help="embedded case name or path to a case .toml")
     p.add_argument("--samples", type=int, default=32, help="ensemble members per speed (0: frequency domain only)")
     p.add_argument("--speeds", type=float, nargs="+", required=True, help="mean wind speeds (m/s)")
-    p.add_argument("--model", default=None, help="force model (ST, LST, QS, LQS, LU, or per speed CQS, MQS, MBM, CMBM; default the case's)")
+    p.add_argument("--model", default=None, help=f"force model, a registered name ({', '.join(registry.names())}; "
+                   "per-speed models are built for each speed; default the case's)")
     p.add_argument("--duration", type=float, default=600.0, help="record length after the transient (s)")
     p.add_argument("--transient", type=float, default=60.0, help="discarded start-up (s)")
     p.add_argument("--dt", type=float, default=0.05, help="time step (s)")
@@ -37,33 +58,13 @@ def add_subparser(subparsers):
 
 
 def run(args) -> int:
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
-    import numpy as np
-
-    from .buffeting import (
-        BuffetingAerodynamics,
-        DavenportAdmittance,
-        FlutterDerivativeSelfExcited,
-        NoSelfExcited,
-        SearsAdmittance,
-        UnitAdmittance,
-        buffeting_response,
-    )
-    from .ensemble import run_ensemble
-    from .io import load_case
-    from .wind import DavenportCoherence, SpectralRepresentation, VonKarmanSpectrum
-
     if args.samples < 0:
         raise ValueError(f"--samples must be >= 0, got {args.samples}")
     if not args.speeds or any(not (u > 0) or not math.isfinite(u) for u in args.speeds):
         raise ValueError(f"--speeds must be finite and > 0, got {args.speeds}")
-    from .io import FREQUENCY_MODELS
-
     case = load_case(args.case)
-    per_speed = (args.model or case.model_name).upper() in FREQUENCY_MODELS  # built for one mean speed
-    models = [case.force_model(args.model, U=u) for u in args.speeds] if per_speed else [case.force_model(args.model)]
+    by_speed = per_speed(args.model or case.model_name)  # built for one mean speed
+    models = [case.force_model(args.model, U=u) for u in args.speeds] if by_speed else [case.force_model(args.model)]
     st = case.structure
     spec = VonKarmanSpectrum(args.intensity, args.length_scale)
     coh = DavenportCoherence(args.coherence)
@@ -85,12 +86,12 @@ def run(args) -> int:
         raise ValueError("buffet: the Monte Carlo ensemble of the CLI supports section cases (one node)")
     nper = min(4096, 2 * ((n_steps - n_disc) // 4))
     out = []
-    fd = [buffeting_response(st, aeros[i if per_speed else 0], u, spec, f_max=f_max) for i, u in enumerate(args.speeds)]
+    fd = [buffeting_response(st, aeros[i if by_speed else 0], u, spec, f_max=f_max) for i, u in enumerate(args.speeds)]
     ens = None
     if args.samples:
         gen = SpectralRepresentation(spec, coh, [0.0], dt=dt / 2, n_samples=2 * n_steps + 1, f_max=f_max,
                                      components=("u", "v", "w"))
-        groups = [(m, [u]) for m, u in zip(models, args.speeds)] if per_speed else [(models[0], list(args.speeds))]
+        groups = [(m, [u]) for m, u in zip(models, args.speeds)] if by_speed else [(models[0], list(args.speeds))]
         sig, hal, counts = [], [], []
         for m, us in groups:
             ens = run_ensemble(st, m, gen, us, args.samples, seed=args.seed, dt=dt, n_steps=n_steps,
@@ -116,6 +117,6 @@ def run(args) -> int:
             line = f"U = {row['U']:6.2f} m/s  FD " + " ".join(f"{v:.4g}" for v in row["fd_std"])
             if "mc_std" in row:
                 line += "  MC " + " ".join(f"{v:.4g}±{h:.2g}" for v, h in zip(row["mc_std"], row["mc_ci95"]))
-                line += f"  ok {row['status']['success']}/{args.samples}"
+                line += f"  ok {row['status']['successful']}/{args.samples}"
             print(line)
     return 0

@@ -1,28 +1,51 @@
-"""``jaxaero flutter [CASE] [--u-max U] [--method …] [--sensitivities] [--json] [--plot FILE]``.
+"""``jaxaero flutter [CASE] [--u-max U] [--method …] [--model M] [--sensitivities] [--json] [--plot FILE]``.
 
 Flutter speed of a case (default: the embedded IABSE 1.1a flat plate).  Methods:
 
-* ``pk`` (default when the case has flutter derivatives): p-k sweep + flutter-determinant Newton root
+* ``pk`` (default when the case has flutter derivatives): p-k sweep + flutter-determinant root
   (:class:`jaxaero.flutter.DerivativeSystem`);
-* ``state-space``: eigen analysis of the case's quasi-steady force model (LQS …) linearised;
+* ``state-space``: eigen analysis of a force model of the case (``--model``, default the case's; any
+  registered name, per-speed models are not allowed): a linear model
+  (:class:`jaxaero.forces.base.AbstractLinearForceModel`, e.g. LU with its RFA lag states) through its
+  realisation, a nonlinear quasi-steady one linearised about the still deck;
 * ``rfa``: state space with a rational (Roger) approximation — available for flat-plate cases
   (R.T. Jones' two-lag approximation of Theodorsen);
 * ``mbm`` / ``cmbm``: mode-by-mode / complex mode-by-mode (K17 §2.4) on the flutter derivatives;
 * ``selberg``: Selberg's formula (2-DOF z, θ section models).
 
 ``--sensitivities`` adds dU_cr/dp for the case's structural arrays, B and ρ (implicit function theorem,
-``pk``/``state-space``/``rfa`` only).  ``--json`` prints ``U_cr, f_cr, K_cr, status, method,
-sensitivities, …`` as JSON.  ``--plot FILE`` writes the V–f and V–ζ diagrams.
+``pk``/``state-space``/``rfa`` only).  ``--json`` prints ``U_cr, f_cr, K_cr, status, status_code,
+method, sensitivities, …`` as JSON; ``status`` is the :class:`jaxaero._results.RESULTS` name
+(``successful``, ``no_instability``, …; ``estimate`` for Selberg's formula).  ``--plot FILE`` writes
+the V–f and V–ζ diagrams.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
 
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from .. import flutter as fl
+from .._results import RESULTS, status_code, status_name
+from ..aero.derivatives import FlatPlateDerivatives
+from ..aero.rational import flat_plate_jones
+from ..aero.static import LinearStaticCoefficients
+from ..forces import registry
+from ..forces.base import AbstractLinearForceModel
+from ..io import load_case
+from ..plotting import save_flutter_diagram
+
+__all__ = ["METHODS", "add_subparser", "model_system", "run"]
+
 METHODS = ("pk", "state-space", "rfa", "mbm", "cmbm", "selberg")
+STRUCTURE_FIELDS = ("modal_mass", "frequency_hz", "damping_ratio", "mass", "damping", "stiffness")
 
 
 def add_subparser(subparsers) -> argparse.ArgumentParser:
@@ -32,6 +55,8 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--u-max", type=float, default=150.0, help="largest wind speed searched, m/s (default 150)")
     p.add_argument("--method", choices=METHODS, default=None, help="flutter method (default: pk if the case "
                    "has flutter derivatives, else state-space)")
+    p.add_argument("--model", default=None, help="force model of --method state-space (a registered name: "
+                   f"{', '.join(registry.names())}; default: the case's)")
     p.add_argument("--n-sweep", type=int, default=40, help="speeds in the seeding sweep (default 40)")
     p.add_argument("--sensitivities", action="store_true", help="also print dU_cr/dp")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -40,22 +65,26 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _system(case, method):
-    from . import flutter as fl
+def model_system(structure, model):
+    """The flutter system of ``structure`` with the force ``model``: a linear model's own state-space
+    realisation (lag states included) when it has one, else the quasi-steady linearisation."""
+    if isinstance(model, AbstractLinearForceModel):
+        return fl.LinearModelSystem(structure, model)
+    return fl.QuasiSteadySystem(structure, model)
 
-    if method == "pk" or method in ("mbm", "cmbm"):
+
+def _system(case, method, model_name=None):
+    if method in ("pk", "mbm", "cmbm"):
         if case.flutter_derivatives is None:
             raise ValueError(f"case {case.name!r} has no flutter derivatives: use --method state-space")
         return fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)
     if method == "state-space":
-        model = case.force_model()
-        if hasattr(model, "flutter_system"):  # LU: the RFA lag-state system
-            return model.flutter_system(case.structure)
-        return fl.QuasiSteadySystem(case.structure, model)
+        name = (model_name or case.model_name).upper()
+        if registry.get(name).per_speed:
+            raise ValueError(f"--model {name}: built for one mean speed; state-space flutter needs a model "
+                             "valid at every speed (e.g. LQS, LU)")
+        return model_system(case.structure, case.force_model(name))
     if method == "rfa":
-        from .aero.derivatives import FlatPlateDerivatives
-        from .aero.rational import flat_plate_jones
-
         if not isinstance(case.flutter_derivatives, FlatPlateDerivatives):
             raise ValueError("--method rfa needs a flat-plate case (R.T. Jones approximation of Theodorsen)")
         return fl.RationalSystem(case.structure, flat_plate_jones(), case.B, case.rho)
@@ -63,77 +92,47 @@ def _system(case, method):
 
 
 def _sensitivities(system, u_max, n_sweep):
-    import equinox as eqx
-    import numpy as np
-
-    from . import flutter as fl
-
     def ucr(s):
         return fl.flutter_speed(s, u_max, n_sweep=n_sweep).U_cr
 
     g = eqx.filter_grad(ucr)(system)
     out = {}
     st = g.structure
-    for name in ("modal_mass", "frequency_hz", "damping_ratio", "mass", "damping", "stiffness"):
-        if hasattr(st, name):
+    names = {f.name for f in dataclasses.fields(st)}
+    for name in STRUCTURE_FIELDS:
+        if name in names:
             arr = np.asarray(getattr(st, name))
             for idx in np.ndindex(arr.shape):
                 out[f"structure.{name}[{','.join(map(str, idx))}]"] = float(arr[idx])
+    fields = {f.name for f in dataclasses.fields(g)}
     for name in ("B", "rho"):
-        if hasattr(g, name):
+        if name in fields:
             out[name] = float(np.asarray(getattr(g, name)))
-    if isinstance(system, fl.QuasiSteadySystem):
-        coeff = g.model.coefficients
-        if hasattr(coeff, "slopes"):
+    if isinstance(system, (fl.QuasiSteadySystem, fl.LinearModelSystem)):
+        coefficients = {f.name: getattr(g.model, f.name) for f in dataclasses.fields(g.model)}.get("coefficients")
+        if isinstance(coefficients, LinearStaticCoefficients):  # the quasi-steady family's slopes
             for i, lab in enumerate(("C_D'", "C_L'", "C_M'")):
-                out[f"slope {lab}"] = float(np.asarray(coeff.slopes)[i])
+                out[f"slope {lab}"] = float(np.asarray(coefficients.slopes)[i])
     return out
 
 
-def _plot(system, u_max, n_sweep, path, result):
-    import jax.numpy as jnp
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from . import flutter as fl
-
+def _diagram(system, u_max, n_sweep, path, U_cr):
     Us = jnp.linspace(u_max / n_sweep, u_max, max(n_sweep, 60))
     if isinstance(system, fl.DerivativeSystem):
         sw = fl.pk_sweep(system, Us)
         sel = np.ones(sw.eigenvalues.shape[1], bool)
     else:
         sw = fl.eigen_sweep(system, Us)
-        sel = np.asarray(jnp.imag(sw.eigenvalues).min(axis=0) > 0)
-    U = np.asarray(sw.U)
-    f = np.asarray(sw.frequency_hz)[:, sel]
-    z = np.asarray(sw.damping_ratio)[:, sel]
-    fig, ax = plt.subplots(2, 1, sharex=True, figsize=(6, 6))
-    ax[0].plot(U, f)
-    ax[0].set_ylabel("frequency (Hz)")
-    ax[1].plot(U, z)
-    ax[1].axhline(0, color="k", lw=0.5)
-    ax[1].set_ylabel("damping ratio (-)")
-    ax[1].set_xlabel("U (m/s)")
-    if result is not None and math.isfinite(result):
-        for a in ax:
-            a.axvline(result, color="r", ls="--", lw=0.8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+        sel = np.asarray(jnp.imag(sw.eigenvalues).min(axis=0) > 0)  # one of each conjugate pair
+    save_flutter_diagram(np.asarray(sw.U), np.asarray(sw.frequency_hz)[:, sel], np.asarray(sw.damping_ratio)[:, sel],
+                         path, U_cr=U_cr)
+
+
+def _status(item) -> dict:
+    return {"status": status_name(item), "status_code": status_code(item)}
 
 
 def run(args) -> int:
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
-    import numpy as np
-
-    from . import flutter as fl
-    from .io import load_case
-
     try:
         case = load_case(args.case)
     except (ValueError, OSError) as e:
@@ -142,6 +141,8 @@ def run(args) -> int:
     method = args.method or ("pk" if case.flutter_derivatives is not None else "state-space")
     out = {"case": case.name, "method": method, "U_max": args.u_max, "sensitivities": None}
     try:
+        if args.model is not None and method != "state-space":
+            raise ValueError(f"--model {args.model}: only used by --method state-space (got --method {method})")
         if method == "selberg":
             st = case.structure
             m = np.asarray(st.mass_matrix())
@@ -152,23 +153,22 @@ def run(args) -> int:
             out.update(U_cr=U, f_cr=None, K_cr=None, status="estimate", U_divergence=None, mode=None)
             system = None
         else:
-            system = _system(case, method)
+            system = _system(case, method, args.model)
             if method in ("mbm", "cmbm"):
                 fn = fl.mbm_flutter if method == "mbm" else fl.cmbm_flutter
                 U, b, sw = fn(system, args.u_max)
                 U = float(U)
-                k = int(np.argmin(np.abs(np.asarray(sw.U) - U))) if math.isfinite(U) else 0
-                fcr = float(np.asarray(sw.frequency_hz)[k, int(b)]) if math.isfinite(U) else float("nan")
-                out.update(U_cr=U, f_cr=fcr, K_cr=case.B * 2 * math.pi * fcr / U if math.isfinite(U) else None,
-                           status="flutter" if math.isfinite(U) else fl.STATUS_MESSAGES[fl.NO_INSTABILITY],
+                found = math.isfinite(U)
+                k = int(np.argmin(np.abs(np.asarray(sw.U) - U))) if found else 0
+                fcr = float(np.asarray(sw.frequency_hz)[k, int(b)]) if found else float("nan")
+                out.update(U_cr=U, f_cr=fcr, K_cr=case.B * 2 * math.pi * fcr / U if found else None,
+                           **_status(RESULTS.successful if found else RESULTS.no_instability),
                            U_divergence=None, mode=None)
             else:
                 r = fl.flutter_speed(system, args.u_max, n_sweep=args.n_sweep)
-                status = int(r.status)
                 mode = np.asarray(r.mode)
                 out.update(
-                    U_cr=float(r.U_cr), f_cr=float(r.f_cr), K_cr=float(r.K_cr),
-                    status=fl.STATUS_MESSAGES[status], status_code=status,
+                    U_cr=float(r.U_cr), f_cr=float(r.f_cr), K_cr=float(r.K_cr), **_status(r.status),
                     U_divergence=float(r.U_divergence), branch=int(r.branch),
                     mode=[[float(v.real), float(v.imag)] for v in mode] if np.all(np.isfinite(mode)) else None,
                 )
@@ -178,7 +178,7 @@ def run(args) -> int:
         print(f"jaxaero flutter: {e}", file=sys.stderr)
         return 2
     if args.plot and system is not None:
-        _plot(system, args.u_max, args.n_sweep, args.plot, out["U_cr"])
+        _diagram(system, args.u_max, args.n_sweep, args.plot, out["U_cr"])
     clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
     if args.json:
         print(json.dumps(clean, indent=2))
@@ -203,14 +203,3 @@ def run(args) -> int:
             print(f"  wrote {args.plot}")
     return 0
 
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="jaxaero")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_subparser(sub)
-    args = parser.parse_args(["flutter", *(argv if argv is not None else sys.argv[1:])])
-    return args.func(args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

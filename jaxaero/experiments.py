@@ -1,4 +1,7 @@
-"""Aerodynamic hysteresis loops: forced-motion and gust loop generators, loop area and work per cycle.
+"""Forced-motion experiments: aerodynamic hysteresis loops (forced-motion and gust loop generators), loop
+area and work per cycle — the numerical counterpart of the wind-tunnel forced-oscillation and
+active-gust tests (the prescribed motions themselves are in :mod:`jaxaero.motion`).  Fitting models to
+such loops is :mod:`identification.loops`.
 
 A *loop* is the closed curve traced by a force coefficient against the instantaneous angle of attack
 ψ (D10 eq. 4) — or against θ — over one steady-state cycle of a harmonic excitation (D10 Figs. 10–12,
@@ -29,8 +32,8 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._validate import check_finite, check_nonnegative, check_positive, is_concrete
-from .forces.base import WindSample
-from .forces.hysteresis import DianaHysteresis, WithRates
+from .conventions import frequency_from_reduced_velocity
+from .forces.hysteresis import DianaHysteresis
 from .motion import HarmonicMotion
 from .simulate import simulate_forced
 from .wind.deterministic import AbstractWind, SteadyWind
@@ -94,10 +97,10 @@ class HarmonicAngleGust(AbstractWind):
         if a is not None and np.any(a >= np.pi / 2):
             raise ValueError(f"{where}amplitude must be < pi/2 rad, got {a!r}")
 
-    def evaluate(self, t) -> WindSample:
+    def components(self, t):
         w = self.U * jnp.tan(self.amplitude * jnp.sin(2 * jnp.pi * self.frequency_hz * t + self.phase))
         z = jnp.zeros_like(w)
-        return WindSample(self.U, z, z, w)
+        return self.U, z, z, w
 
 
 class MotionEquivalentGust(AbstractWind):
@@ -119,21 +122,21 @@ class MotionEquivalentGust(AbstractWind):
         check_positive("U", self.U, "MotionEquivalentGust.")
         check_positive("b_star", self.b_star, "MotionEquivalentGust.")
 
-    def evaluate(self, t) -> WindSample:
+    def components(self, t):
         k = self.motion.evaluate(t)
         ang = k.q[2] - self.motion.mean[2] + jnp.arctan2(self.b_star * k.qdot[2] - k.qdot[1], self.U - k.qdot[0])
         w = self.U * jnp.tan(ang)
         z = jnp.zeros_like(w)
-        return WindSample(self.U, z, z, w)
+        return self.U, z, z, w
 
 
-def _check_loop_args(U, vstar, n_cycles, skip_cycles, samples_per_cycle, B):
+def _check_loop_args(U, vstar, n_cycles, skip_cycles, samples_per_cycle):
     check_positive("U", U, "loop: ")
     check_positive("vstar", vstar, "loop: ")
-    for name, v, lo in (("n_cycles", n_cycles, 1), ("skip_cycles", skip_cycles, 0), ("samples_per_cycle", samples_per_cycle, 8)):
+    counts = (("n_cycles", n_cycles, 1), ("skip_cycles", skip_cycles, 0), ("samples_per_cycle", samples_per_cycle, 8))
+    for name, v, lo in counts:
         if not isinstance(v, int) or v < lo:
             raise ValueError(f"loop: {name} must be an int >= {lo}, got {v!r}")
-    return float(vstar) * float(B)
 
 
 def forced_loop(
@@ -149,13 +152,12 @@ def forced_loop(
 ) -> Loop:
     """Run ``simulate_forced`` for ``skip_cycles + n_cycles`` cycles of the frequency f = U/(V* B) and
     return the last ``n_cycles`` as a :class:`Loop` (ψ and ψ̇* recomputed exactly at the saved times
-    from the motion's analytic kinematics and the wind's exact rates).  ``wind`` is wrapped in
-    :class:`~jaxaero.forces.hysteresis.WithRates`."""
-    f = float(U) / _check_loop_args(U, vstar, n_cycles, skip_cycles, samples_per_cycle, model.B)
+    from the motion's analytic kinematics and the wind's exact rates, which every wind sample carries)."""
+    _check_loop_args(U, vstar, n_cycles, skip_cycles, samples_per_cycle)
+    f = frequency_from_reduced_velocity(float(vstar), float(U), float(model.B))  # f = U / (V* B)
     dt = 1.0 / (f * samples_per_cycle)
-    rw = wind if isinstance(wind, WithRates) else WithRates(wind)
     return _forced_loop(
-        model, motion, rw, jnp.asarray(U, dtype=float), jnp.asarray(vstar, dtype=float), dt,
+        model, motion, wind, jnp.asarray(U, dtype=float), jnp.asarray(vstar, dtype=float), dt,
         (n_cycles + skip_cycles) * samples_per_cycle, skip_cycles * samples_per_cycle,
     )
 
@@ -190,7 +192,7 @@ def torsional_loop(
 ) -> Loop:
     """Loop of harmonic torsional forced motion θ = θm + A sin ωt (rad) in steady wind U at V*."""
     check_finite("amplitude", amplitude, "torsional_loop: ")
-    f = float(U) / (float(vstar) * float(model.B))
+    f = frequency_from_reduced_velocity(float(vstar), float(U), float(model.B))  # f = U / (V* B)
     motion = HarmonicMotion.torsional(f, amplitude, theta_mean)
     return forced_loop(
         model, motion, SteadyWind(U), U=U, vstar=vstar, n_cycles=n_cycles, skip_cycles=skip_cycles,
@@ -212,7 +214,7 @@ def gust_loop(
 ) -> Loop:
     """Loop of a deck held at θm in a harmonic vertical gust of inflow-angle amplitude ``amplitude``
     (rad; :class:`HarmonicAngleGust`, so ψ − α0 − θm = A sin ωt exactly), or in ``wind`` if given."""
-    f = float(U) / (float(vstar) * float(model.B))
+    f = frequency_from_reduced_velocity(float(vstar), float(U), float(model.B))  # f = U / (V* B)
     if wind is None:
         wind = HarmonicAngleGust(U, amplitude, f)
     motion = HarmonicMotion(f, jnp.zeros(3), mean=(0.0, 0.0, theta_mean))

@@ -1,0 +1,264 @@
+"""Velocity sweeps of aeroelastic systems: eigenvalues along U with explicit mode tracking.
+
+* :func:`eigen_sweep` — every eigenvalue/eigenvector of a state-space matrix A(U) (structure plus
+  aerodynamic lag states), branches tracked by eigenvector continuity.
+* :func:`pk_sweep` / :func:`pk_refine` — p-k iteration of a flutter-derivative system: for each
+  structural mode, λ = eig(A(U, K = B Im λ/U)) iterated at every speed (one branch per mode).
+* :func:`mode_wise_sweep` — the MBM/CMBM sweep (K17 §2.4): each mode's aerodynamic column at its own
+  frequency.
+
+Mode tracking (explicit, never by sorting eigenvalues): eigenvectors with their velocity block divided
+by |λ| (so that a lightly damped mode and its conjugate are orthogonal) are compared by the MAC
+|v_refᴴ v|² with the previous speed's, and branches are assigned greedily by maximum MAC.  Every
+eigenvalue along the sweep is returned (:class:`EigenSweep`), not just the last.
+
+This module sits below :mod:`jaxaero.flutter.systems` (the systems' ``seeding_sweep`` capability runs
+these sweeps), so it uses only the systems' methods: ``state_matrix(U)`` and ``n_modes`` of a state-space
+system; ``structure``, ``B``, ``pk_state_matrix(U, ω)``, ``mode_wise_state_matrix(U, ω, coupled)`` and
+``k_range()`` of a :class:`~jaxaero.flutter.systems.DerivativeSystem`.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ..conventions import reduced_frequency
+from ..structure import AbstractStructure
+
+__all__ = ["EigenSweep", "eigen_sweep", "mode_wise_sweep", "pk_refine", "pk_sweep"]
+
+
+# ----------------------------------------------------------------------------------------------------
+# Mode tracking
+# ----------------------------------------------------------------------------------------------------
+
+
+def _scaled(w, V, n):
+    """Eigenvectors with the velocity block divided by |λ| (so a mode and its conjugate are orthogonal
+    for light damping), unit-normalised.  V: (N, N) columns."""
+    lam = jnp.maximum(jnp.abs(w), 1e-12)
+    V = V.at[n : 2 * n].set(V[n : 2 * n] / lam[None, :])
+    return V / jnp.linalg.norm(V, axis=0, keepdims=True)
+
+
+def _mac(Vref, Vnew):
+    """|v_refᴴ v_new|² for unit columns: (N_ref, N_new)."""
+    return jnp.abs(jnp.conj(Vref).T @ Vnew) ** 2
+
+
+def _greedy_assign(S):
+    """Greedy maximum-score assignment: perm[i] = column assigned to row i."""
+    N, NC = S.shape
+
+    def body(_, c):
+        S, perm = c
+        k = jnp.argmax(S)
+        i, j = k // NC, k % NC
+        perm = perm.at[i].set(j)
+        S = S.at[i, :].set(-jnp.inf).at[:, j].set(-jnp.inf)
+        return S, perm
+
+    _, perm = jax.lax.fori_loop(0, N, body, (S, jnp.zeros(N, dtype=jnp.argmax(S).dtype)))
+    return perm
+
+
+def _initial_order(w):
+    """Order of eigenvalues: oscillatory (Im λ > 0) by |λ|, then real ones, then the conjugates."""
+    im = jnp.imag(w)
+    key = jnp.where(im > 0, jnp.abs(w), jnp.where(im < 0, 2e30 + jnp.abs(w), 1e30 + jnp.abs(w)))
+    return jnp.argsort(key)
+
+
+def still_air_modes(structure: AbstractStructure):
+    """Still-air (structure-only) eigenvalues with Im > 0, ascending, and eigenvectors (2n, n) of
+    x = (η, η̇)."""
+    n = structure.n_modes
+    w, V = jnp.linalg.eig(structure.state_matrix())
+    order = _initial_order(w)[:n]
+    return w[order], V[:, order]
+
+
+class EigenSweep(eqx.Module):
+    """Eigenvalues and eigenvectors along a velocity sweep, tracked by eigenvector continuity.
+
+    Fields: ``U`` (nU,) m/s; ``eigenvalues`` (nU, N) complex (column j = branch j, continuous in U);
+    ``eigenvectors`` (nU, n_states, N) complex (unit norm, columns = branches); ``n_modes``.  For a
+    state-space system N = n_states (every eigenvalue, conjugates and lag roots included); for a p-k sweep
+    N = n_modes (one branch per structural mode, Im λ > 0) and ``K_outside`` flags FD reads outside a table.
+    """
+
+    U: Float[Array, " nU"]
+    eigenvalues: Array
+    eigenvectors: Array
+    n_modes: int = eqx.field(static=True)
+    K_outside: Array | None = None
+
+    @property
+    def frequency_hz(self):
+        """|Im λ|/2π (Hz)."""
+        return jnp.abs(jnp.imag(self.eigenvalues)) / (2 * jnp.pi)
+
+    @property
+    def damping_ratio(self):
+        """ζ = −Re λ / |λ| (negative = growing)."""
+        return -jnp.real(self.eigenvalues) / jnp.abs(self.eigenvalues)
+
+    @property
+    def growth_rate(self):
+        """Re λ (1/s)."""
+        return jnp.real(self.eigenvalues)
+
+    def oscillatory(self):
+        """(N,) mask of branches with Im λ > 0 at the first speed (one of each conjugate pair)."""
+        return jnp.imag(self.eigenvalues[0]) > 0
+
+
+def first_crossing(zeta, valid):
+    """zeta (nU, N): first k with zeta[k] > 0 ≥ zeta[k+1] for branches marked valid (N,).
+    Returns (found, k, branch)."""
+    cross = (zeta[:-1] > 0) & (zeta[1:] <= 0) & valid[None, :]
+    nU1 = cross.shape[0]
+    idx = jnp.where(cross, jnp.arange(nU1)[:, None], nU1 + 1)
+    kb = jnp.min(idx, axis=0)  # per branch
+    b = jnp.argmin(kb)
+    k = kb[b]
+    found = k <= nU1 - 1
+    return found, jnp.minimum(k, nU1 - 1), b
+
+
+# ----------------------------------------------------------------------------------------------------
+# Sweeps
+# ----------------------------------------------------------------------------------------------------
+
+
+@eqx.filter_jit
+def eigen_sweep(system: eqx.Module, U) -> EigenSweep:
+    """All eigenvalues/eigenvectors of A(U) of a state-space system (anything with ``state_matrix(U)``
+    and ``n_modes``, e.g. :class:`~jaxaero.flutter.systems.LinearModelSystem`) along the speeds ``U``
+    (m/s, increasing), tracked branch by branch by maximum eigenvector correlation with the previous
+    speed (greedy assignment on the MAC matrix of eigenvectors whose velocity block is divided by |λ|)."""
+    U = jnp.asarray(U, dtype=float)
+    n = system.n_modes
+    A0 = system.state_matrix(U[0])
+    w0, V0 = jnp.linalg.eig(A0)
+    order = _initial_order(w0)
+    w0, V0 = w0[order], V0[:, order]
+
+    def step(carry, u):
+        wp, Vp = carry
+        w, V = jnp.linalg.eig(system.state_matrix(u))
+        perm = _greedy_assign(_mac(_scaled(wp, Vp, n), _scaled(w, V, n)))
+        w, V = w[perm], V[:, perm]
+        return (w, V), (w, V)
+
+    _, (W, VV) = jax.lax.scan(step, (w0, V0), U[1:])
+    W = jnp.concatenate([w0[None], W])
+    VV = jnp.concatenate([V0[None], VV])
+    return EigenSweep(U, W, VV, n)
+
+
+@eqx.filter_jit
+def pk_sweep(system: eqx.Module, U, n_iter: int = 6) -> EigenSweep:
+    """p-k analysis of a :class:`~jaxaero.flutter.systems.DerivativeSystem` along the speeds ``U``: for
+    each structural mode branch, iterate λ = eig(A(U, K = B Im λ / U)) ``n_iter`` times (warm-started
+    from the previous speed), choosing the eigenvalue with Im λ > 0 whose eigenvector best matches the
+    branch's eigenvector at the previous speed.  Returns one branch per mode: in-wind frequency Im λ/2π
+    and damping ratio −Re λ/|λ|.  A branch that becomes overdamped (no oscillatory root left, e.g. heave
+    near static divergence) has no p-k solution; past that point it may lock onto a neighbouring
+    branch — read the diagram up to there."""
+    U = jnp.asarray(U, dtype=float)
+    n = system.n_modes
+    B = system.B
+    w0, V0 = still_air_modes(system.structure)
+    Kmin, Kmax = system.k_range()
+
+    om_floor_all = jnp.imag(w0)
+
+    def one_mode(u, om0, vref, om_floor):
+        vref_s = _scaled(jnp.abs(om0)[None], vref[:, None], n)
+
+        def it(_, st):
+            om, _, _ = st
+            w, V = jnp.linalg.eig(system.pk_state_matrix(u, jnp.maximum(om, 0.05 * om_floor)))
+            score = jnp.where(jnp.imag(w) > 0, _mac(vref_s, _scaled(w, V, n))[0], -1.0)
+            k = jnp.argmax(score)
+            return jnp.imag(w[k]), w[k], V[:, k]
+
+        om, lam, v = jax.lax.fori_loop(0, n_iter, it, (om0, 1j * om0, vref))
+        return om, lam, v
+
+    def step(carry, u):
+        om, V = carry
+        om, lam, v = jax.vmap(one_mode, in_axes=(None, 0, 1, 0), out_axes=(0, 0, 1))(u, om, V, om_floor_all)
+        return (om, v), (lam, v)
+
+    _, (W, VV) = jax.lax.scan(step, (jnp.imag(w0), V0), U)
+    K = reduced_frequency(jnp.imag(W), U[:, None], B)
+    outside = (K < Kmin) | (K > Kmax)
+    return EigenSweep(U, W, VV, n, outside)
+
+
+@eqx.filter_jit
+def pk_refine(system: eqx.Module, U, omega, vref, n_iter: int = 80, relax: float = 0.5):
+    """Converge the p-k roots of a :class:`~jaxaero.flutter.systems.DerivativeSystem` at one speed ``U``:
+    for each mode j, the damped fixed point ω ← ω + relax (Im λ(ω) − ω) with λ(ω) the eigenvalue of
+    A(U, K = Bω/U) whose eigenvector best matches ``vref[:, j]`` (e.g. the last column set of a
+    :func:`pk_sweep`), starting at ``omega[j]``.  The relaxation makes the iteration converge where the
+    plain p-k map oscillates (heavily damped branches near coupled flutter).  Returns (λ (n,),
+    eigenvectors (2n, n), residual |Im λ − ω|/ω (n,))."""
+    n = system.n_modes
+    floor = 0.05 * jnp.imag(still_air_modes(system.structure)[0])
+
+    def one(om0, v0, om_floor):
+        v0s = _scaled(jnp.abs(om0)[None], v0[:, None], n)
+
+        def pick(om):
+            w, V = jnp.linalg.eig(system.pk_state_matrix(U, jnp.maximum(om, om_floor)))
+            score = jnp.where(jnp.imag(w) > 0, _mac(v0s, _scaled(w, V, n))[0], -1.0)
+            k = jnp.argmax(score)
+            return w[k], V[:, k]
+
+        def it(_, om):
+            lam, _ = pick(om)
+            return om + relax * (jnp.imag(lam) - om)
+
+        om = jax.lax.fori_loop(0, n_iter, it, om0)
+        lam, v = pick(om)
+        return lam, v, jnp.abs(jnp.imag(lam) - om) / jnp.abs(om)
+
+    return jax.vmap(one, in_axes=(0, 1, 0), out_axes=(0, 1, 0))(jnp.asarray(omega), jnp.asarray(vref), floor)
+
+
+def mode_wise_sweep(system: eqx.Module, Us, cmbm: bool, n_iter: int = 8, coupled: bool = True) -> EigenSweep:
+    """Eigenvalues (one branch per structural mode) of the MBM (``cmbm=False``: FDs at the still-air
+    frequencies) or CMBM (``cmbm=True``: at the in-wind frequencies Im λ_j, iterated ``n_iter`` times at
+    each speed, warm-started from the previous one) state matrix of a
+    :class:`~jaxaero.flutter.systems.DerivativeSystem` (its ``mode_wise_state_matrix``) along the speeds
+    ``Us`` (m/s, increasing)."""
+    n = system.n_modes
+    w0, V0 = still_air_modes(system.structure)
+    om_nat = jnp.imag(w0)
+
+    def at_speed(carry, u):
+        om, Vp = carry
+
+        def it(_, c):
+            om, _, _ = c
+            # an overdamped branch (no oscillatory root left) keeps FDs at a floor frequency
+            om_eval = jnp.maximum(om, 0.05 * om_nat) if cmbm else om_nat
+            A = system.mode_wise_state_matrix(u, om_eval, coupled)
+            w, V = jnp.linalg.eig(A)
+            mac = _mac(_scaled(jnp.imag(w0) * 1j, Vp, n), _scaled(w, V, n))
+            score = jnp.where((jnp.imag(w) > 0)[None, :], mac, -1.0)
+            perm = _greedy_assign(score)[:n]
+            lam = w[perm]
+            return jnp.imag(lam), lam, V[:, perm]
+
+        om, lam, V = jax.lax.fori_loop(0, n_iter if cmbm else 1, it, (om, 1j * om, Vp))
+        return (om, V), (lam, V)
+
+    _, (W, VV) = jax.lax.scan(at_speed, (om_nat, V0), Us)
+    return EigenSweep(Us, W, VV, n)

@@ -1,0 +1,86 @@
+"""Results of runs as files and summaries: result CSV, statistics, status fields for JSON.
+
+:func:`write_result_csv` writes a coupled run (:class:`jaxaero.simulate.SimulationResult`) as CSV with
+columns ``t, eta_1 … eta_n, y, z, theta, D, L, M`` (section displacements in m, m, rad and forces per
+unit length in N/m, N/m, N·m/m at one node); :func:`read_result_csv` reads it back;
+:func:`result_summary` gives the status, RMS (root mean square about zero) and maximum absolute values.
+Statuses are items of :class:`jaxaero._results.RESULTS`; files and JSON carry their name
+(``"successful"``, ``"out_of_range"``, …) and integer code (:func:`status_fields`).
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+
+from .._results import RESULTS, status_code, status_message, status_name
+from .._tables import read_csv_columns, write_table
+
+__all__ = [
+    "RESULT_QUANTITIES",
+    "result_columns",
+    "write_result_csv",
+    "read_result_csv",
+    "result_summary",
+    "status_fields",
+    "is_successful",
+]
+
+RESULT_QUANTITIES = ("y", "z", "theta")
+
+
+def status_fields(status) -> dict:
+    """``{"status": name, "status_code": int, "status_message": str}`` of a concrete scalar
+    :class:`~jaxaero._results.RESULTS` item (the message is "success" for ``successful``)."""
+    return {"status": status_name(status), "status_code": status_code(status), "status_message": status_message(status)}
+
+
+def is_successful(status) -> bool:
+    """Whether a concrete scalar status item is ``RESULTS.successful``."""
+    return bool(status == RESULTS.successful)
+
+
+def result_columns(result, node: int = 0) -> tuple[list[str], np.ndarray]:
+    """Header and (n_save, n_cols) array of a :class:`~jaxaero.simulate.SimulationResult`:
+    ``t, eta_1 … eta_n, y, z, theta, D, L, M`` (displacements and forces of ``node``)."""
+    t = np.asarray(result.t, dtype=float)
+    eta = np.asarray(result.eta, dtype=float)
+    q = np.asarray(result.q, dtype=float)[:, node, :]
+    F = np.asarray(result.forces, dtype=float)[:, node, :]
+    header = ["t", *[f"eta_{i + 1}" for i in range(eta.shape[1])], "y", "z", "theta", "D", "L", "M"]
+    return header, np.column_stack([t, eta, q, F])
+
+
+def write_result_csv(path, result, comment: str | None = None, node: int = 0) -> None:
+    """Write a coupled run as CSV (columns ``t, eta_1 … eta_n, y, z, theta, D, L, M``; SI units,
+    θ in rad, displacements and forces per unit length at ``node``, default 0)."""
+    header, data = result_columns(result, node)
+    write_table(path, header, data, comment)
+
+
+def read_result_csv(path) -> dict[str, np.ndarray]:
+    """Read a file written by :func:`write_result_csv` into ``{column: array}``."""
+    path = pathlib.Path(path)
+    with open(path, newline="", encoding="utf-8") as fh:
+        for line in fh:
+            if line.strip() and not line.startswith("#"):
+                header = [h.strip() for h in line.split(",")]
+                break
+        else:
+            raise ValueError(f"{path.name}: no header line")
+    return read_csv_columns(path, header)
+
+
+def result_summary(result, node: int = 0) -> dict:
+    """Status and statistics of ``node`` (default 0): ``{"status", "status_code", "status_message",
+    "rms": {y, z, theta}, "max": {y, z, theta}, "n_saved"}``; ``status`` is the
+    :class:`~jaxaero._results.RESULTS` name (``"successful"``, ``"diverged"``, …); rms = sqrt(mean(x²))
+    and max = max |x| over the saved samples (m, m, rad)."""
+    q = np.asarray(result.q, dtype=float)[:, node, :]
+    return {
+        **status_fields(result.status),
+        "rms": {k: float(np.sqrt(np.mean(q[:, i] ** 2))) for i, k in enumerate(RESULT_QUANTITIES)},
+        "max": {k: float(np.max(np.abs(q[:, i]))) for i, k in enumerate(RESULT_QUANTITIES)},
+        "n_saved": int(q.shape[0]),
+    }
