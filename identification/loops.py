@@ -377,8 +377,8 @@ class _Problem(eqx.Module):
             model = basis @ beta.T
             if self.fit_element:
                 gh = _element(peak, rate, q["psi_th"], self.sharpness, self.mode, self.psi_width, self.rate_width)
-                model = model + gh[:, None] * q["c"]
-            return (model - y) * sw[:, None] * self.inv_sigma
+                model = model + gh[:, None] * q["c"][None, :]
+            return (model - y) * sw[:, None] * self.inv_sigma[None, :]
 
         return jax.vmap(one)(self.y, self.basis, self.rate, self.peak, self.sw)
 

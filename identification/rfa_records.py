@@ -52,7 +52,7 @@ __all__ = ["canonical", "harmonic_records", "initial_rfa", "rfa_params"]
 _DOF = {"y": 0, "z": 1, "theta": 2}
 
 
-def harmonic_records(model: LinearUnsteady, K: Sequence[float], *, U: float, dt: float, n_samples: int,
+def harmonic_records(model: LinearUnsteady, K: Sequence[float] | np.ndarray, *, U: float, dt: float, n_samples: int,
                      dofs: Sequence[str] = ("z", "theta"), amplitude: float = 0.02, components=(1, 2),
                      **kwargs) -> list[ForcedMotionRecord]:
     """Forced harmonic tests q_d = a sin(ωt) at reduced frequencies ``K`` (ω = K U/B), one record per
@@ -114,7 +114,7 @@ def rfa_params(rfa: RationalFunctionApproximation, *, rows=(1, 2), cols=(1, 2), 
     return spec
 
 
-def initial_rfa(K: Sequence[float], n_lags: int) -> RationalFunctionApproximation:
+def initial_rfa(K: Sequence[float] | np.ndarray, n_lags: int) -> RationalFunctionApproximation:
     """Start of a fit: ``n_lags`` poles log-spread inside [min K, max K] of the tests
     (:func:`identification.rational.initial_poles`: a lag p/(p + d) has its phase peak at K = d),
     all matrices zero (the model is linear in them: the first Levenberg–Marquardt step solves them

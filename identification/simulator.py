@@ -618,7 +618,7 @@ def _core(problem, starts, cfg: _Settings, n_res: int):
     m = u.shape[0]
     s2 = jnp.sum(r**2) / (n_res - m)
     inv_s2 = jnp.where(keep, 1.0 / jnp.where(keep, S, 1.0) ** 2, 0.0)
-    cov_u = s2 * (Vt.T * inv_s2) @ Vt
+    cov_u = s2 * (Vt.T * inv_s2[None, :]) @ Vt
     pu, _ = problem.split(u)
     n_p = pu.shape[0]
     params = list(problem.params)

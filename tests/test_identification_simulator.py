@@ -93,7 +93,7 @@ def test_noisy_fit_intervals_are_calibrated():
     for i, r in enumerate(recs):
         scale = np.sqrt(np.mean(np.asarray(r.forces) ** 2, axis=0))
         eps = jax.random.normal(jax.random.PRNGKey(100 + i), (n_seeds, *r.forces.shape))
-        data.append(r.forces + noise * scale * eps)
+        data.append(r.forces[None] + noise * scale[None, None, :] * eps)
         sigma.append(noise * scale)
     recs = [eqx.tree_at(lambda x: x.sigma, r, jnp.asarray(s)) for r, s in zip(recs, sigma)]
     fits = fit_replicates(start, recs, params, data)

@@ -37,6 +37,7 @@ from .._results import RESULTS, status_code, status_name
 from ..aero.derivatives import FlatPlateDerivatives
 from ..aero.rational import flat_plate_jones
 from ..aero.static import LinearStaticCoefficients
+from ..conventions import reduced_frequency
 from ..forces import registry
 from ..forces.base import AbstractLinearForceModel
 from ..io import load_case
@@ -161,7 +162,8 @@ def run(args) -> int:
                 found = math.isfinite(U)
                 k = int(np.argmin(np.abs(np.asarray(sw.U) - U))) if found else 0
                 fcr = float(np.asarray(sw.frequency_hz)[k, int(b)]) if found else float("nan")
-                out.update(U_cr=U, f_cr=fcr, K_cr=case.B * 2 * math.pi * fcr / U if found else None,
+                K_cr = float(reduced_frequency(2 * math.pi * fcr, U, case.B)) if found else None
+                out.update(U_cr=U, f_cr=fcr, K_cr=K_cr,
                            **_status(RESULTS.successful if found else RESULTS.no_instability),
                            U_divergence=None, mode=None)
             else:

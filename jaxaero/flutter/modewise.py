@@ -176,7 +176,8 @@ def complex_mode_by_mode(system: DerivativeSystem, U, *, method: str = "complex-
         if not np.all(res < 1e-6):
             raise ValueError(
                 f"complex_mode_by_mode: at U = {float(U)} m/s the p-k iteration of mode(s) "
-                f"{np.flatnonzero(res >= 1e-6).tolist()} did not converge (residuals {res}); such a branch usually has no oscillatory p-k root there "
+                f"{np.flatnonzero(res >= 1e-6).tolist()} did not converge (residuals {res}); "
+                "such a branch usually has no oscillatory p-k root there "
                 "(overdamped, e.g. heave close to coupled flutter), and CMBM is undefined for it")
         Kj = float(system.B) * lam.imag / float(U)
         Kmin, Kmax = (float(k) for k in system.k_range())

@@ -356,7 +356,7 @@ class LinearisedDianaHysteresis(AbstractLinearForceModel):
         z3 = jnp.zeros(shape + (3,))
         primal = (jnp.broadcast_to(self.q0, shape + (3,)), z3, z3, z, z, z, z)
         tangent = (
-            kin.q - self.q0,
+            kin.q - jnp.broadcast_to(self.q0, kin.q.shape),
             kin.qdot,
             kin.qddot,
             jnp.broadcast_to(wind.u, shape),

@@ -91,7 +91,7 @@ class Section:
         return v
 
     def numbers(self, key, default=_REQUIRED, length=None, positive=False, nonneg=False, damping=False,
-                scalar_ok=False) -> np.ndarray:
+                scalar_ok=False) -> np.ndarray | None:
         """A list of numbers (or a scalar when ``scalar_ok``, broadcast to ``length``)."""
         v = self.raw(key, default)
         if v is default and default is not _REQUIRED:
