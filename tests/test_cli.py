@@ -133,3 +133,23 @@ def test_flutter_model_flag_errors_exit_2(capsys):
     assert "built for one mean speed" in capsys.readouterr().err
     assert main(["flutter", "--method", "state-space", "--model", "XYZ"]) == 2
     assert "model 'XYZ': unknown; valid: ST, LST, QS, LQS, LU" in capsys.readouterr().err
+
+
+def test_state_space_sensitivities_include_chord_and_density(capsys):
+    """For a state-space system built from a linear force model (Tacoma: LU with RFA lag states), B and ρ
+    are fields of the model, not of the system: dU_cr/dB and dU_cr/dρ must still be reported, and they
+    must equal the implicit-function-theorem gradient taken directly through the model."""
+    import equinox as eqx
+
+    from jaxaero import flutter as fl
+    from jaxaero.cli.flutter import _system
+    from jaxaero.io import load_case
+
+    assert main(["flutter", "tacoma-mataich2025", "--method", "state-space", "--json", "--sensitivities"]) == 0
+    sens = json.loads(capsys.readouterr().out)["sensitivities"]
+    case = load_case("tacoma-mataich2025")
+    system = _system(case, "state-space")
+    assert isinstance(system, fl.LinearModelSystem)
+    g = eqx.filter_grad(lambda s: fl.flutter_speed(s, 150.0, n_sweep=40).U_cr)(system)
+    np.testing.assert_allclose(sens["B"], float(g.model.B), rtol=1e-8)
+    np.testing.assert_allclose(sens["rho"], float(g.model.rho), rtol=1e-8)

@@ -106,9 +106,13 @@ def _sensitivities(system, u_max, n_sweep):
             for idx in np.ndindex(arr.shape):
                 out[f"structure.{name}[{','.join(map(str, idx))}]"] = float(arr[idx])
     fields = {f.name for f in dataclasses.fields(g)}
+    # chord and air density: fields of the system (FD, RFA systems) or of its force model (state space)
+    model_fields = {f.name for f in dataclasses.fields(g.model)} if "model" in fields else set()
     for name in ("B", "rho"):
         if name in fields:
             out[name] = float(np.asarray(getattr(g, name)))
+        elif name in model_fields:
+            out[name] = float(np.asarray(getattr(g.model, name)))
     if isinstance(system, (fl.QuasiSteadySystem, fl.LinearModelSystem)):
         coefficients = {f.name: getattr(g.model, f.name) for f in dataclasses.fields(g.model)}.get("coefficients")
         if isinstance(coefficients, LinearStaticCoefficients):  # the quasi-steady family's slopes
