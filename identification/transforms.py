@@ -18,6 +18,8 @@ outside the domain (no silent clipping).
 
 from __future__ import annotations
 
+import abc
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -39,11 +41,13 @@ class AbstractTransform(eqx.Module):
         a = np.abs(np.asarray(p0, dtype=float))
         return np.where(a > 0, a, 1.0)
 
+    @abc.abstractmethod
     def to_physical(self, u, s):
-        raise NotImplementedError
+        """Physical value p = T(u) for unconstrained ``u`` and scale ``s`` (traceable)."""
 
+    @abc.abstractmethod
     def to_unconstrained(self, p, s, name: str):
-        raise NotImplementedError
+        """Inverse map u = T⁻¹(p) of a concrete initial value; ValueError naming ``name`` outside the domain."""
 
 
 class Free(AbstractTransform):
