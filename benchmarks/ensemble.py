@@ -1,75 +1,155 @@
-"""Benchmark: Monte Carlo buffeting ensembles with streaming statistics (jaxaero.ensemble).
+"""Benchmark: Monte Carlo buffeting ensembles with turbulence generated inside the scan (jaxaero.ensemble).
 
-Set-up: K17-like 3-DOF section (B = 33.15 m, 0.401/0.444/0.913 Hz, ζ = 1 %), LQS forces with aerodynamic
-centre B/4, von Kármán turbulence (I_u = 12 %, I_w = 6 %, L_u = 140 m, L_w = 56 m), U = 40 m/s, field by
-the spectral representation up to 3 Hz, classical RK4.
+Set-up: K17-like 3-DOF section (B = 33.15 m, 0.401/0.444/0.913 Hz, ζ = 1 %), U = 40 m/s, von Kármán
+turbulence (I_u = 12 %, I_w = 6 %, L_u = 140 m, L_w = 56 m) up to 3 Hz generated block by block inside
+the scan (:class:`jaxaero.wind.streaming.StreamingTurbulence`, samples every ``--wind-every`` steps, an
+80 s FIR filter), classical RK4 at Δt = ``--dt`` (0.01 s), statistics in the scan carry.
 
-1. Throughput sweep: trajectory-steps/s (members × steps / wall time, compile excluded) for batch
-   sizes 1 … 1024 on a short record (``--sweep-duration``).
-2. NumPy baseline in the same run: the same RK4 time-step loop written in NumPy, vectorised over the
-   batch (the practice of the field), on the same wind records; checked against jaxaero first.
-3. The acceptance case: ``--members`` (1,000) members × ``--duration`` (600 s) at Δt = ``--dt`` (0.01 s)
-   with statistics in the scan carry, chunked; peak resident memory from ``resource.getrusage``.
+1. Roofline: the machine's attainable float64 FLOP rate (a large jit-compiled matmul, best of 3) and the
+   model's flop count per trajectory step (XLA's cost analysis of one coupled step); the fraction
+   achieved = steps/s × flops/step / attainable.
+2. Throughput sweep (LQS forces, aerodynamic centre B/4): trajectory-steps/s (members × steps / wall
+   time, compile excluded) for batch sizes ``--batches`` (1 … 4096) on ``--sweep-steps`` steps.
+3. Nonlinear QS ensemble (K17 eqs. 2–5, cubic static coefficients, aerodynamic centres): jaxaero at the
+   best LQS batch size against a NumPy loop vectorised over the batch (where NumPy is weakest: arctan2,
+   polynomials, trigonometry per stage).
+4. NumPy baselines: the same RK4 loops in NumPy, vectorised over the batch (the practice of the field),
+   on the same wind records (given precomputed at the stage times: an advantage for NumPy), each run at
+   *its* best batch size of ``--numpy-batches``; checked against jaxaero first.
+5. The acceptance cases, each in a fresh subprocess (peak resident memory ``VmHWM`` of that process,
+   JAX start-up ≈ 0.24 GiB and XLA compilation ≈ 0.15 GiB included): ``--members`` (1,000) × ``--duration``
+   (600 s) and ``--members`` × ``--long-duration`` (3,600 s), chunk ``--chunk`` (128); statistics over whole
+   Welch half-segments covering the duration after a discarded start of 4,096 steps.
 
-Last line: ``RESULT ensemble speedup_vs_numpy=… peak_mem_gib=… steps_per_second=…`` (1,000-member case;
-speed-up = its steps/s over the NumPy loop's steps/s).
+Last line: ``RESULT ensemble steps_per_second=… speedup_vs_numpy_best=… roofline_fraction=…
+peak_mem_gib=… peak_mem_gib_3600s=… speedup_vs_numpy=… …`` (steps_per_second: best of the sweep;
+speedup_vs_numpy_best: that over the NumPy loop at its best batch; speedup_vs_numpy: the 1,000-member
+600 s case, compile included, over the same NumPy rate, as reported before).
 
-Run:  python benchmarks/ensemble.py [--members 1000 --duration 600 --dt 0.01 --batches 1,16,256,1024]
+Run:  python benchmarks/ensemble.py [--members 1000 --duration 600 --long-duration 3600 --dt 0.01]
+      (``--quick`` for a smoke run).  On the shared 2-core VM timings vary by ±30 % or more with load.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import os
 import resource
+import subprocess
+import sys
 import time
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
 
+import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxaero.aero.static import LinearStaticCoefficients  # noqa: E402
+from jaxaero.aero.static import LinearStaticCoefficients, PolynomialStaticCoefficients  # noqa: E402
 from jaxaero.ensemble import run_ensemble  # noqa: E402
 from jaxaero.forces.base import linearise  # noqa: E402
-from jaxaero.forces.quasi_steady import LinearQuasiSteady  # noqa: E402
+from jaxaero.forces.quasi_steady import LinearQuasiSteady, QuasiSteady  # noqa: E402
+from jaxaero.simulate import CoupledStep  # noqa: E402
 from jaxaero.structure import section_model  # noqa: E402
-from jaxaero.wind import DavenportCoherence, SpectralRepresentation, VonKarmanSpectrum  # noqa: E402
+from jaxaero.wind import DavenportCoherence, VonKarmanSpectrum  # noqa: E402
+from jaxaero.wind.streaming import StreamingTurbulence  # noqa: E402
 
-B, U = 33.15, 40.0
+B, U, RHO = 33.15, 40.0, 1.225
 STRUCT = section_model(28710.0, 2.992e6, [0.401, 0.444, 0.913], 0.01)
-MODEL = LinearQuasiSteady(LinearStaticCoefficients([0.8, -0.2, 0.05], [0.5, 4.0, 1.0]), B, rho=1.225,
+MODEL = LinearQuasiSteady(LinearStaticCoefficients([0.8, -0.2, 0.05], [0.5, 4.0, 1.0]), B, rho=RHO,
                           aero_centre=(0.0, 0.25, 0.25))
+M_J = np.array([0.0, 0.25, 0.25])
+COEF = np.array([[0.7, 0.2, 3.0, 0.0], [-0.2, 4.5, -5.0, -60.0], [0.05, 1.1, -2.0, -20.0]])  # simulate bench
+QS_MODEL = QuasiSteady(PolynomialStaticCoefficients(jnp.asarray(COEF)), B, RHO, 0.0, tuple(M_J))
 SPEC = VonKarmanSpectrum((0.12, 0.10, 0.06), (140.0, 50.0, 56.0))
 COH = DavenportCoherence(8.0)
+NPERSEG = 4096
 
 
-def generator(duration, dt):
-    return SpectralRepresentation(SPEC, COH, [0.0], dt=dt, n_samples=int(round(duration / dt)) + 1, f_max=3.0,
-                                  components=("u", "w"))
+def generator(dt, wind_every):
+    return StreamingTurbulence(SPEC, COH, [0.0], dt=dt * wind_every, f_max=3.0, filter_seconds=80.0,
+                               components=("u", "w"))
 
 
 def peak_mem_gib() -> float:
+    """Peak resident memory of this process (GiB): ``VmHWM`` of /proc/self/status (reset by exec, unlike
+    ``ru_maxrss``, which in a subprocess keeps the parent's resident size at fork), else ``ru_maxrss``."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 2**20  # kB
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # ru_maxrss in KiB on Linux
 
 
-def numpy_rk4_loop(winds, dt, n_steps):
-    """Plain NumPy RK4 loop of the LQS section, vectorised over the batch: winds (b, 3, n, 1) at dt.
-    Returns (std of q over the run (b, 3), wall seconds)."""
+# ------------------------------------------------------------------------------------------------
+# roofline
+# ------------------------------------------------------------------------------------------------
+
+
+def attainable_flops(n=2048, reps=3):
+    """float64 FLOP/s of an n × n matmul (2n³ flops), best of ``reps``."""
+    a = jnp.asarray(np.random.default_rng(0).standard_normal((n, n)))
+    f = jax.jit(lambda x: x @ x)
+    f(a).block_until_ready()
+    best = math.inf
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        f(a).block_until_ready()
+        best = min(best, time.perf_counter() - t0)
+    return 2 * n**3 / best
+
+
+def flops_per_step(model, dt):
+    """XLA's flop count of one coupled RK4 step of one member (structure + force model + piecewise-linear
+    wind), from the compiled step's cost analysis."""
+    g = generator(dt, 1)
+    st = g.stream(jax.random.key(0), U)
+    w = st.window_wind(jnp.zeros((2, 2, 1)), 0.0)
+    stepper = CoupledStep(STRUCT, model, w, dt, (50.0, 1.0))
+    carry = stepper.init(jnp.zeros(3), jnp.zeros(3))
+    cost = jax.jit(lambda c: stepper.step(c)[0]).lower(carry).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    return float(cost["flops"])
+
+
+# ------------------------------------------------------------------------------------------------
+# NumPy baselines (vectorised over the batch)
+# ------------------------------------------------------------------------------------------------
+
+
+def stage_winds(g, keys, n_steps, dt):
+    """(n_steps, 3 stage times (t, t + dt/2, t + dt), b, 2 (u, w)) wind of the members, linear between
+    the generator's samples, with the same block layout as the ensemble (so the runs see the same wind)."""
+    r = int(round(dt / g.dt)) if g.dt <= dt else 1
+    q = int(round(g.dt / dt)) if g.dt > dt else 1
+    m = (NPERSEG // 2) * r // q
+    n_w = n_steps * r // q + 2
+    x = np.asarray(jax.jit(jax.vmap(lambda k: g.sample_array(k, U, n_w, block=m)))(keys))  # (b, 3, n_w, 1)
+    tw = np.arange(n_w) * g.dt
+    t = np.arange(n_steps) * dt
+    out = np.empty((n_steps, 3, x.shape[0], 2))
+    for s, ts in enumerate((t, t + dt / 2, t + dt)):
+        for c, comp in enumerate((0, 2)):
+            out[:, s, :, c] = np.stack([np.interp(ts, tw, x[i, comp, :, 0]) for i in range(x.shape[0])], axis=1)
+    return out
+
+
+def _numpy_structure():
+    M = np.asarray(STRUCT.mass_matrix())
+    return np.linalg.inv(M), np.asarray(STRUCT.stiffness_matrix()), np.asarray(STRUCT.damping_matrix())
+
+
+def numpy_lqs_rhs():
     lin = linearise(MODEL, U)
     F0, Ka, Ca, Bw = (np.asarray(a) for a in (lin.static, lin.stiffness, lin.damping, lin.buffeting))
-    M = np.asarray(STRUCT.mass_matrix())
-    Minv = np.linalg.inv(M)
-    K = np.asarray(STRUCT.stiffness_matrix())
-    C = np.asarray(STRUCT.damping_matrix())
-    uvw = winds[..., 0]  # (b, 3, n)
-    b = uvw.shape[0]
-    x = np.zeros((b, 6))
-
-    def wind_at(k, half):
-        if half:
-            return 0.5 * (uvw[:, :, k] + uvw[:, :, k + 1])
-        return uvw[:, :, k]
+    Minv, K, C = _numpy_structure()
+    Bw = Bw[:, [0, 2]]  # (u, w) columns
 
     def rhs(x, w):
         q, qd = x[:, :3], x[:, 3:]
@@ -77,11 +157,42 @@ def numpy_rk4_loop(winds, dt, n_steps):
         qdd = (F - q @ K.T - qd @ C.T) @ Minv.T
         return np.concatenate([qd, qdd], axis=1)
 
+    return rhs
+
+
+def numpy_qs_rhs():
+    Minv, K, C = _numpy_structure()
+
+    def rhs(x, w):
+        q, qd = x[:, :3], x[:, 3:]
+        ur = U + w[:, 0] - qd[:, 0]
+        wr = w[:, 1:2] - qd[:, 1:2] + M_J[None, :] * B * qd[:, 2:3]  # (b, 3)
+        beta = np.arctan2(wr, ur[:, None])
+        ae = q[:, 2:3] + beta
+        ut2 = ur[:, None] ** 2 + wr**2
+        c = np.stack([COEF[k, 0] + ae * (COEF[k, 1] + ae * (COEF[k, 2] + ae * COEF[k, 3])) for k in range(3)])
+        # c[k, :, j]: coefficient k (D, L, M) at the effective angle of force j, (3, b, 3)
+        qd_ = 0.5 * RHO * B * ut2
+        F = np.stack([
+            qd_[:, 0] * (c[0, :, 0] * np.cos(beta[:, 0]) - c[1, :, 0] * np.sin(beta[:, 0])),
+            qd_[:, 1] * (c[0, :, 1] * np.sin(beta[:, 1]) + c[1, :, 1] * np.cos(beta[:, 1])),
+            qd_[:, 2] * B * c[2, :, 2],
+        ], axis=1)
+        qdd = (F - q @ K.T - qd @ C.T) @ Minv.T
+        return np.concatenate([qd, qdd], axis=1)
+
+    return rhs
+
+
+def numpy_rk4_loop(rhs, winds, dt):
+    """RK4 loop vectorised over the batch; winds (n, 3 stages, b, 2).  Returns (σ of q (b, 3), wall s)."""
+    n, _, b, _ = winds.shape
+    x = np.zeros((b, 6))
     s1 = np.zeros((b, 3))
     s2 = np.zeros((b, 3))
     t0 = time.perf_counter()
-    for k in range(n_steps):
-        w0, wh, w1 = wind_at(k, False), wind_at(k, True), wind_at(k + 1, False)
+    for k in range(n):
+        w0, wh, w1 = winds[k, 0], winds[k, 1], winds[k, 2]
         k1 = rhs(x, w0)
         k2 = rhs(x + 0.5 * dt * k1, wh)
         k3 = rhs(x + 0.5 * dt * k2, wh)
@@ -90,67 +201,160 @@ def numpy_rk4_loop(winds, dt, n_steps):
         s2 += x[:, :3] ** 2
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     wall = time.perf_counter() - t0
-    mean = s1 / n_steps
-    return np.sqrt(np.maximum(s2 / n_steps - mean**2, 0)), wall
+    mean = s1 / n
+    return np.sqrt(np.maximum(s2 / n - mean**2, 0)), wall
+
+
+def numpy_best(rhs, g, dt, batches, n_steps):
+    """{batch: steps/s} of the NumPy loop and the best (batch, rate)."""
+    rates = {}
+    for b in batches:
+        winds = stage_winds(g, jax.random.split(jax.random.key(9), b), n_steps, dt)
+        _, wall = numpy_rk4_loop(rhs, winds, dt)
+        rates[b] = b * n_steps / wall
+    best = max(rates, key=rates.get)
+    return rates, best
+
+
+def check_numpy(rhs, model, g, dt, b=8):
+    """Max relative difference of σ(q) between the NumPy loop and jaxaero on the same wind."""
+    n = NPERSEG
+    keys = jax.random.split(jax.random.key(3), b)
+    std_np, _ = numpy_rk4_loop(rhs, stage_winds(g, keys, n, dt), dt)
+    ref = run_ensemble(STRUCT, model, g, [U], b, keys=keys, dt=dt, n_steps=n, nperseg=NPERSEG, chunk_size=b,
+                       devices=None)
+    std_jax = np.asarray(ref.stats.q_std)[0, :, 0, :]
+    return float(np.max(np.abs(std_np - std_jax) / np.abs(std_jax).max(axis=0)))
+
+
+# ------------------------------------------------------------------------------------------------
+# jaxaero runs
+# ------------------------------------------------------------------------------------------------
+
+
+def ensemble_rate(model, g, dt, b, n_steps, unroll=1):
+    kw = dict(dt=dt, n_steps=n_steps, nperseg=NPERSEG, chunk_size=b, devices=None, unroll=unroll)
+    t0 = time.perf_counter()
+    run_ensemble(STRUCT, model, g, [U], b, seed=1, **kw)  # compile (+ one run)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    run_ensemble(STRUCT, model, g, [U], b, seed=2, **kw)
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    return b * n_steps / wall, b * n_steps / cpu, first
+
+
+def child(args):
+    """One acceptance run in this (fresh) process; prints a JSON line."""
+    g = generator(args.dt, args.wind_every)
+    # statistics over whole Welch half-segments covering ``duration`` after a discarded start of two of them
+    # (41 s): no remainder blocks, so the compiled program holds one copy of the step (less compile memory)
+    hop = NPERSEG // 2
+    disc = 2 * hop
+    n = disc + hop * math.ceil(round(args.duration / args.dt) / hop)
+    t0 = time.perf_counter()
+    res = run_ensemble(STRUCT, MODEL, g, [U], args.members, seed=0, dt=args.dt, n_steps=n, discard_steps=disc,
+                       nperseg=NPERSEG, chunk_size=args.chunk, progress=False, devices=None)
+    wall = time.perf_counter() - t0
+    sigma, half = res.q_std()
+    print("CHILD " + json.dumps(dict(wall=wall, rate=args.members * n / wall, n_steps=n, discard_steps=disc,
+                                     sigma=sigma[0, 0].tolist(), half=half[0, 0].tolist(),
+                                     statuses=res.status_counts()[0], peak_mem_gib=peak_mem_gib())))
+
+
+def run_child(args, duration):
+    cmd = [sys.executable, os.path.abspath(__file__), "--child", "--members", str(args.members), "--duration",
+           str(duration), "--dt", str(args.dt), "--chunk", str(args.chunk), "--wind-every", str(args.wind_every)]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    line = [ln for ln in out.stdout.splitlines() if ln.startswith("CHILD ")][-1]
+    return json.loads(line[6:])
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--members", type=int, default=1000)
     ap.add_argument("--duration", type=float, default=600.0)
+    ap.add_argument("--long-duration", type=float, default=3600.0)
     ap.add_argument("--dt", type=float, default=0.01)
-    ap.add_argument("--batches", default="1,16,256,1024")
-    ap.add_argument("--sweep-duration", type=float, default=20.0)
-    ap.add_argument("--numpy-batch", type=int, default=64)
-    ap.add_argument("--chunk", type=int, default=256)
+    ap.add_argument("--wind-every", type=int, default=4, help="steps per wind sample (wind dt = this × dt)")
+    ap.add_argument("--batches", default="1,16,256,1024,4096")
+    ap.add_argument("--sweep-steps", type=int, default=8192)
+    ap.add_argument("--numpy-batches", default="16,64,256,1024,4096")
+    ap.add_argument("--numpy-steps", type=int, default=400)
+    ap.add_argument("--chunk", type=int, default=128)
+    ap.add_argument("--quick", action="store_true", help="small smoke run")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.child:
+        child(args)
+        return
+    if args.quick:
+        args.members, args.duration, args.long_duration = 64, 120.0, 240.0
+        args.batches, args.numpy_batches, args.sweep_steps, args.numpy_steps = "16,256", "16,256", 4096, 100
     dt = args.dt
-    print(f"devices: {jax.devices()}")
+    g = generator(dt, args.wind_every)
+    print(f"devices: {jax.devices()}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"wind: StreamingTurbulence, samples every {g.dt} s ({args.wind_every} steps), {g.n_taps} taps "
+          f"({g.n_taps * g.dt:.0f} s), f_max {g.f_max} Hz; RK4 dt = {dt} s; nperseg {NPERSEG}")
 
-    # 1. throughput sweep
-    gen_s = generator(args.sweep_duration, dt)
-    n_s = gen_s.n_samples - 1
-    nper = 512 if n_s >= 1024 else 2 * (n_s // 4)
-    print(f"sweep: {args.sweep_duration} s records ({n_s} steps at dt = {dt} s)")
-    print(f"{'batch':>7} {'steps/s':>12} {'wall s':>8}")
+    # 1. roofline
+    peak = attainable_flops()
+    fl_lqs, fl_qs = flops_per_step(MODEL, dt), flops_per_step(QS_MODEL, dt)
+    print(f"attainable (float64 2048² matmul): {peak / 1e9:.2f} GFLOP/s; flops per step: LQS {fl_lqs:.0f}, "
+          f"QS {fl_qs:.0f}")
+
+    # 2. LQS throughput sweep
+    print(f"LQS sweep: {args.sweep_steps} steps per member")
+    print(f"{'batch':>7} {'steps/s':>12} {'(cpu time)':>12} {'first call s':>13}")
     sweep = {}
     for b in [int(v) for v in args.batches.split(",")]:
-        kw = dict(nperseg=nper, chunk_size=b, devices=None)
-        run_ensemble(STRUCT, MODEL, gen_s, [U], b, seed=1, **kw)  # compile
-        t0 = time.perf_counter()
-        run_ensemble(STRUCT, MODEL, gen_s, [U], b, seed=2, **kw)
-        wall = time.perf_counter() - t0
-        sweep[b] = b * n_s / wall
-        print(f"{b:>7d} {sweep[b]:>12.4g} {wall:>8.3f}")
+        rate, rate_cpu, first = ensemble_rate(MODEL, g, dt, b, args.sweep_steps)
+        sweep[b] = rate
+        print(f"{b:>7d} {rate:>12.4g} {rate_cpu:>12.4g} {first:>13.1f}", flush=True)
+    best_b = max(sweep, key=sweep.get)
+    best = sweep[best_b]
+    frac = best * fl_lqs / peak
+    print(f"best LQS: {best:.4g} steps/s at batch {best_b}: {best * fl_lqs / 1e9:.3f} GFLOP/s = "
+          f"{100 * frac:.2f} % of the matmul rate")
 
-    # 2. NumPy baseline on the same wind records, checked against jaxaero first
-    nb = args.numpy_batch
-    keys = jax.random.split(jax.random.key(3), nb)
-    winds = np.asarray(jax.jit(jax.vmap(lambda k: gen_s.sample_array(k, U)))(keys))
-    std_np, wall_np = numpy_rk4_loop(winds, dt, n_s)
-    ref = run_ensemble(STRUCT, MODEL, gen_s, [U], nb, keys=keys, nperseg=nper, chunk_size=nb, devices=None)
-    std_jax = np.asarray(ref.stats.q_std)[0, :, 0, :]
-    err = np.max(np.abs(std_np - std_jax) / np.abs(std_jax).max(axis=0))
-    print(f"numpy loop: batch {nb}, {n_s} steps, {wall_np:.2f} s -> {nb * n_s / wall_np:.4g} steps/s "
-          f"(max rel. difference of sigma vs jaxaero {err:.1e})")
-    assert err < 1e-6, "NumPy baseline disagrees with jaxaero"
-    np_rate = nb * n_s / wall_np
+    # 3. nonlinear QS at the best batch
+    qs_rate, qs_cpu, _ = ensemble_rate(QS_MODEL, g, dt, best_b, args.sweep_steps)
+    print(f"QS ensemble at batch {best_b}: {qs_rate:.4g} steps/s (cpu time {qs_cpu:.4g}); "
+          f"{qs_rate * fl_qs / 1e9:.3f} GFLOP/s")
 
-    # 3. the acceptance case
-    gen = generator(args.duration, dt)
-    n = gen.n_samples - 1
-    print(f"ensemble: {args.members} members x {args.duration} s at dt = {dt} s ({n} steps each), chunk {args.chunk}")
-    t0 = time.perf_counter()
-    res = run_ensemble(STRUCT, MODEL, gen, [U], args.members, seed=0, discard_steps=min(6000, n // 10),
-                       nperseg=4096 if n >= 8192 else 2 * (n // 4), chunk_size=args.chunk, progress=True)
-    wall = time.perf_counter() - t0
-    rate = args.members * n / wall
-    sigma, half = res.q_std()
-    print(f"wall {wall:.1f} s (incl. compile), {rate:.4g} steps/s; sigma (y, z, theta) = {sigma[0, 0]} "
-          f"+- {half[0, 0]} (95 %); statuses {res.status_counts()[0]}")
-    mem = peak_mem_gib()
-    print(f"peak resident memory {mem:.3f} GiB")
-    print(f"RESULT ensemble speedup_vs_numpy={rate / np_rate:.3g} peak_mem_gib={mem:.3f} steps_per_second={rate:.4g}")
+    # 4. NumPy baselines, each at its best batch size
+    nb = [int(v) for v in args.numpy_batches.split(",")]
+    err_lqs = check_numpy(numpy_lqs_rhs(), MODEL, g, dt)
+    err_qs = check_numpy(numpy_qs_rhs(), QS_MODEL, g, dt)
+    print(f"NumPy loops agree with jaxaero: max rel. difference of sigma LQS {err_lqs:.1e}, QS {err_qs:.1e}")
+    assert err_lqs < 1e-6 and err_qs < 1e-6, "NumPy baseline disagrees with jaxaero"
+    np_lqs, np_lqs_b = numpy_best(numpy_lqs_rhs(), g, dt, nb, args.numpy_steps)
+    np_qs, np_qs_b = numpy_best(numpy_qs_rhs(), g, dt, nb, args.numpy_steps)
+    print("NumPy LQS steps/s by batch: " + ", ".join(f"{b}: {r:.3g}" for b, r in np_lqs.items()))
+    print("NumPy QS  steps/s by batch: " + ", ".join(f"{b}: {r:.3g}" for b, r in np_qs.items()))
+    np_rate, np_qs_rate = np_lqs[np_lqs_b], np_qs[np_qs_b]
+
+    # 5. acceptance cases in fresh processes
+    acc = run_child(args, args.duration)
+    print(f"{args.members} members x {acc['n_steps']} steps ({acc['discard_steps']} discarded; chunk {args.chunk}): "
+          f"wall {acc['wall']:.1f} s incl. "
+          f"compile, {acc['rate']:.4g} steps/s; sigma (y, z, theta) = {acc['sigma']} +- {acc['half']} (95 %); "
+          f"statuses {acc['statuses']}; peak RSS {acc['peak_mem_gib']:.3f} GiB")
+    acc_l = run_child(args, args.long_duration)
+    print(f"{args.members} members x {acc_l['n_steps']} steps: wall {acc_l['wall']:.1f} s, {acc_l['rate']:.4g} "
+          f"steps/s; sigma = {acc_l['sigma']} +- {acc_l['half']}; peak RSS {acc_l['peak_mem_gib']:.3f} GiB")
+
+    print(
+        f"RESULT ensemble steps_per_second={best:.4g} speedup_vs_numpy_best={best / np_rate:.3g} "
+        f"roofline_fraction={frac:.3g} peak_mem_gib={acc['peak_mem_gib']:.3f} "
+        f"peak_mem_gib_3600s={acc_l['peak_mem_gib']:.3f} speedup_vs_numpy={acc['rate'] / np_rate:.3g} "
+        f"best_batch={best_b} numpy_best_batch={np_lqs_b} numpy_steps_per_second={np_rate:.4g} "
+        f"qs_steps_per_second={qs_rate:.4g} qs_speedup_vs_numpy_best={qs_rate / np_qs_rate:.3g} "
+        f"numpy_qs_best_batch={np_qs_b} attainable_gflops={peak / 1e9:.3g} flops_per_step={fl_lqs:.0f} "
+        f"steps_per_second_4096={sweep.get(4096, float('nan')):.4g} acceptance_steps_per_second={acc['rate']:.4g} "
+        f"load_average={os.getloadavg()[0]:.1f}"
+    )
 
 
 if __name__ == "__main__":

@@ -10,7 +10,9 @@ aerodynamic centres, harmonic vertical gust, classical RK4 at Δt = 0.01 s) is r
   when numba is installed.
 
 The loops are checked against jaxaero (same trajectory to 1e-8 relative) before timing counts.
-Last line: ``RESULT simulate speedup_vs_numpy=… ratio_vs_numba=… jax_steps_per_s=… …``.
+Last line: ``RESULT simulate speedup_vs_numpy=… ratio_vs_numba=… ratio_vs_numba_best=… jax_steps_per_s=… …``
+(``ratio_vs_numba``: jaxaero time / numba time at the default ``unroll=1``; ``ratio_vs_numba_best``: at the
+best of ``unroll`` = 1, 2, 4, 8; target ≤ 1.2).
 
 Run:  python benchmarks/simulate.py [--duration 600]
 
@@ -125,6 +127,17 @@ def best_time(fn, reps):
     return best, out
 
 
+def best_cpu_time(fn, reps):
+    """Shortest process CPU time (all threads) of ``reps`` calls of ``fn()``: robust to other processes
+    competing for the cores (wall time is not, on a shared machine)."""
+    best = math.inf
+    for _ in range(reps):
+        t0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t0)
+    return best
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=600.0, help="jaxaero record length (s)")
@@ -150,9 +163,13 @@ def main():
     run = lambda **kw: simulate(structure, model, wind, dt=DT, n_steps=n, **kw).q.block_until_ready()  # noqa: E731
     t_jax, _ = best_time(run, reps)
     jax_sps = n / t_jax
-    run(unroll=4)  # compile
-    t4, q4 = best_time(lambda: run(unroll=4), reps)
-    assert np.max(np.abs(np.asarray(q4) - np.asarray(res.q))) <= 1e-12 * np.max(np.abs(np.asarray(res.q)))
+    t_unroll = {1: t_jax}
+    for u in (2, 4, 8):
+        run(unroll=u)  # compile
+        t_unroll[u], q_u = best_time(lambda u=u: run(unroll=u), reps)
+        assert np.max(np.abs(np.asarray(q_u) - np.asarray(res.q))) <= 1e-12 * np.max(np.abs(np.asarray(res.q)))
+    t4 = t_unroll[4]
+    best_unroll = min(t_unroll, key=t_unroll.get)
     q_jax = np.asarray(res.q[:, 0, :])
 
     def timed_loop(rhs, reps=3):
@@ -167,7 +184,7 @@ def main():
 
     print(f"coupled 3-DOF QS, dt={DT} s: jaxaero {n} steps in {t_jax:.3f} s ({jax_sps:,.0f} steps/s; "
           f"compile {t_compile:.2f} s)")
-    print(f"  with unroll=4: {n / t4:,.0f} steps/s")
+    print("  by unroll: " + ", ".join(f"{u}: {n / t:,.0f} steps/s" for u, t in t_unroll.items()))
     print(f"NumPy step loop (vectorised per step): {np_sps:,.0f} steps/s; max rel. diff {err:.1e}")
     print(f"Python scalar step loop (math module, the numba source): {py_sps:,.0f} steps/s")
     speedup = jax_sps / np_sps
@@ -190,7 +207,15 @@ def main():
         assert err_nb < 1e-8, f"numba loop disagrees with jaxaero: {err_nb}"
         ratio = t_jax / t_nb
         print(f"numba loop: {n} steps in {t_nb:.3f} s ({nb_sps:,.0f} steps/s); jaxaero time / numba time = {ratio:.2f}")
+        best_ratio = t_unroll[best_unroll] / t_nb
+        print(f"  best unroll {best_unroll}: jaxaero time / numba time = {best_ratio:.2f} (target <= 1.2)")
+        c_jax = best_cpu_time(lambda: run(unroll=best_unroll), reps)
+        c_nb = best_cpu_time(lambda: loop_nb(n, *params, rhs_nb), reps)
+        print(f"  CPU time (all threads): jaxaero unroll {best_unroll} {c_jax:.3f} s, numba {c_nb:.3f} s, "
+              f"ratio {c_jax / c_nb:.2f}")
+        result += f" ratio_vs_numba_cpu={c_jax / c_nb:.2f}"
         result += (f" ratio_vs_numba={ratio:.2f} ratio_vs_numba_unroll4={t4 / t_nb:.2f}"
+                   f" ratio_vs_numba_best={best_ratio:.2f} best_unroll={best_unroll}"
                    f" numba_steps_per_s={nb_sps:.0f}")
     print(f"speed-up of jaxaero over the NumPy loop: {speedup:.0f}x")
     print(result)

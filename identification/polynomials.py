@@ -22,7 +22,7 @@ and optional inequalities ``G x ≥ h`` (e.g. P ≥ 0 on a grid, :func:`grid_ine
   equalities hold to machine precision.  Redundant (linearly dependent but consistent) constraints —
   e.g. Table 2's entries marked ᶜ, or a β-line and a θ-line constraint meeting at a corner — are
   detected by the SVD rank and absorbed (``redundant="drop"``) or refused (``redundant="error"``).
-* ``method="kkt"`` (exact): the KKT system [[2AᵀA, Cᵀ], [C, 0]] [x; λ] = [2Aᵀb; d] on an independent
+* ``method="kkt"`` (exact): the KKT system ``[[2AᵀA, Cᵀ], [C, 0]] [x; λ] = [2Aᵀb; d]`` on an independent
   subset of the constraint rows (QR with column pivoting of Cᵀ).
 * ``method="optax"``: the same problem by gradient descent with the shared loop
   :func:`identification.fit.minimise` (Adam phase + L-BFGS) on the null-space coordinates z, with
@@ -57,6 +57,8 @@ import numpy as np
 import optax
 from jaxtyping import Array, Float
 
+from jaxaero._validate import check_float64
+
 from .fit import minimise
 
 __all__ = [
@@ -74,9 +76,22 @@ __all__ = [
     "costa2022_constraints",
     "COSTA2022_TABLE2",
     "COEFFICIENTS_6",
+    "COSTA2022_DEGREES",
+    "SKEW_DOMAIN",
+    "SKEW_DATA_HULL",
+    "BoxBound",
+    "bernstein_matrix",
+    "bernstein_enclosure",
+    "smoothness_matrix",
+    "CrossValidation",
+    "cross_validate_smoothness",
+    "surface_range",
 ]
 
 COEFFICIENTS_6 = ("Cx", "Cy", "Cz", "Crx", "Cry", "Crz")
+#: C22 §2.3.4: the "max" degree of the constrained fits, 3 for C_x and 4 for the other five, used for
+#: both variables (n_β, n_θ) (C22 eq. 15: a maximum degree per variable).
+COSTA2022_DEGREES = {"Cx": (3, 3), "Cy": (4, 4), "Cz": (4, 4), "Crx": (4, 4), "Cry": (4, 4), "Crz": (4, 4)}
 _HALF_PI = 0.5 * math.pi
 
 
@@ -596,15 +611,22 @@ def _finish(where, poly, A, b, x, C, d, G, h, info, method):
                      info.get("converged", True), tuple(info.get("active_inequalities", ())))
 
 
-def _fit(where, A, b, degree, constraints, method, redundant):
+def _fit(where, A, b, degree, constraints, method, redundant, bounds=(), penalty=None):
+    """``penalty`` (p, n) rows L appended to the least squares (‖Ax − b‖² + ‖Lx‖²); ``bounds`` BoxBound."""
     eqs = [c for c in constraints if c.sense == "eq"]
     ineqs = [c for c in constraints if c.sense != "eq"]
     C, d, labels = constraint_matrix(eqs, degree)
-    if ineqs:
+    if penalty is not None:
+        A = jnp.concatenate([A, jnp.asarray(penalty)])
+        b = jnp.concatenate([b, jnp.zeros(penalty.shape[0])])
+    if ineqs or bounds:
         if method != "nullspace":
             raise ValueError(f"{where}method: inequality constraints use the penalised/active-set solver; "
                              f"leave method='nullspace', got {method!r}")
-        G, h, glabels = constraint_matrix(ineqs, degree)
+        G, h, glabels = constraint_matrix(ineqs, degree) if ineqs else (np.zeros((0, C.shape[1])), np.zeros(0), [])
+        for bd in bounds:
+            Gb, hb, lb = bd.rows(degree)
+            G, h, glabels = np.vstack([G, Gb]), np.concatenate([h, hb]), glabels + lb
         x, info = _solve_with_inequalities(A, b, C, d, labels, G, h, glabels, where, redundant)
         return x, C, d, G, h, info
     x, info = constrained_lstsq(A, b, C, d, labels=labels, method=method, redundant=redundant, where=where)
@@ -612,11 +634,13 @@ def _fit(where, A, b, degree, constraints, method, redundant):
 
 
 def fit_univariate(theta_rad, values, degree: int, constraints: Sequence[Constraint] = (), *,
-                   method: str = "nullspace", redundant: str = "drop") -> FitResult:
+                   method: str = "nullspace", redundant: str = "drop", allow_float32: bool = False) -> FitResult:
     """Least-squares C(θ) = Σ_j c_j θ^j of ``degree`` to ``values`` at ``theta_rad`` (rad), optionally
     constrained (:class:`Constraint` with ``theta_rad``/``d_theta``).  Used for the C22 2D approach and
-    the cosine rule (the five β = 0 points)."""
+    the cosine rule (the five β = 0 points).  Float64 required unless ``allow_float32`` (the
+    Vandermonde-type design matrix is ill-conditioned; rank decisions need double precision)."""
     where = "fit_univariate: "
+    check_float64("fit_univariate", "polynomial fitting", allow_float32=allow_float32)
     _check_degree(where, "degree", degree)
     _check_data(where, values, ("theta_rad", theta_rad, _HALF_PI))
     for c in constraints:
@@ -629,11 +653,24 @@ def fit_univariate(theta_rad, values, degree: int, constraints: Sequence[Constra
 
 
 def fit_bivariate(beta_rad, theta_rad, values, degree, constraints: Sequence[Constraint] = (), *,
-                  method: str = "nullspace", redundant: str = "drop") -> FitResult:
+                  method: str = "nullspace", redundant: str = "drop", allow_float32: bool = False,
+                  bounds: Sequence[BoxBound] = (), smoothness: float = 0.0, smoothness_domain=None) -> FitResult:
     """Least-squares P(β, θ) of maximum degree ``degree = (n_β, n_θ)`` (C22 eqs. 15–18) to ``values``
     at (``beta_rad``, ``theta_rad``), free or constrained (e.g. ``costa2022_constraints("Cz")``).
-    β ∈ [−π, π] and θ ∈ [−π/2, π/2] in rad."""
+    β ∈ [−π, π] and θ ∈ [−π/2, π/2] in rad.  Float64 required unless ``allow_float32``.
+
+    Options for the surface away from the data: ``bounds`` (:class:`BoxBound`: sign / positivity / box
+    conditions guaranteed on a whole (β, θ) box by Bernstein coefficients) and ``smoothness`` λ ≥ 0,
+    the weight of the Tikhonov penalty λ xᵀR x with R the thin-plate energy of P on
+    ``smoothness_domain`` (default :data:`SKEW_DOMAIN`; :func:`smoothness_matrix`); choose λ by
+    :func:`cross_validate_smoothness`.  ``r2`` and ``residuals`` are those of the data alone."""
     where = "fit_bivariate: "
+    if not (np.isfinite(smoothness) and smoothness >= 0):
+        raise ValueError(f"{where}smoothness must be a non-negative finite weight, got {smoothness!r}")
+    for bd in bounds:
+        if not isinstance(bd, BoxBound):
+            raise ValueError(f"{where}bounds: expected BoxBound items, got {bd!r}")
+    check_float64("fit_bivariate", "polynomial fitting", allow_float32=allow_float32)
     if np.ndim(degree) != 1 or len(degree) != 2:
         raise ValueError(f"{where}degree must be a pair (n_beta, n_theta), got {degree!r}")
     _check_degree(where, "degree[0] (n_beta)", degree[0])
@@ -641,6 +678,225 @@ def fit_bivariate(beta_rad, theta_rad, values, degree, constraints: Sequence[Con
     _check_data(where, values, ("beta_rad", beta_rad, math.pi), ("theta_rad", theta_rad, _HALF_PI))
     A = design_matrix(degree, theta_rad, beta_rad)
     b = jnp.asarray(values, dtype=float)
-    x, C, d, G, h, info = _fit(where, A, b, tuple(degree), constraints, method, redundant)
+    penalty = None
+    if smoothness > 0:
+        penalty = _penalty_rows(smoothness_matrix(degree, *(smoothness_domain or SKEW_DOMAIN)), smoothness)
+    x, C, d, G, h, info = _fit(where, A, b, tuple(degree), constraints, method, redundant, tuple(bounds), penalty)
     coeffs = jnp.reshape(jnp.asarray(x), (degree[0] + 1, degree[1] + 1))
     return _finish(where, BivariatePolynomial(coeffs), A, b, x, C, d, G, h, info, method)
+
+
+# ------------------------------------------------------------------------------------------------
+# Whole-domain conditions (Bernstein enclosure), smoothness regularisation, cross-validation, range
+# ------------------------------------------------------------------------------------------------
+
+#: The C22 application domain of the skew-wind fits: β ∈ [0°, 90°], θ ∈ [−10°, 10°] (rad).
+SKEW_DOMAIN = ((0.0, _HALF_PI), (-math.radians(10.0), math.radians(10.0)))
+#: The hull of the C22 wind-tunnel data: β ≤ 50°, |θ| ≤ 3° (rad).
+SKEW_DATA_HULL = ((0.0, math.radians(50.0)), (-math.radians(3.0), math.radians(3.0)))
+
+
+def _interval(name, r, where):
+    a, b = (float(v) for v in r)
+    if not (np.isfinite(a) and np.isfinite(b) and a < b):
+        raise ValueError(f"{where}{name}: expected an interval (lo, hi) with lo < hi, got {r!r}")
+    return a, b
+
+
+def _bernstein_1d(n: int, a: float, b: float, m: int) -> np.ndarray:
+    """(m+1, n+1) map from monomial coefficients in x ∈ [a, b] to the degree-m (m ≥ n) Bernstein
+    coefficients in u = (x − a)/(b − a) ∈ [0, 1]: x^i = Σ_k C(i,k) a^{i−k} (b−a)^k u^k, then
+    b_k = Σ_{i ≤ min(k, n)} C(k, i)/C(m, i) a_i (the degree-elevated Bernstein form)."""
+    S = np.zeros((n + 1, n + 1))  # u-coefficients from x-coefficients
+    for i in range(n + 1):
+        for k in range(i + 1):
+            S[k, i] = math.comb(i, k) * a ** (i - k) * (b - a) ** k
+    E = np.zeros((m + 1, n + 1))
+    for k in range(m + 1):
+        for i in range(min(k, n) + 1):
+            E[k, i] = math.comb(k, i) / math.comb(m, i)
+    return E @ S
+
+
+def bernstein_matrix(degree, beta_range=SKEW_DOMAIN[0], theta_range=SKEW_DOMAIN[1], elevation: int = 0) -> np.ndarray:
+    """Rows mapping the coefficient vector (C22 eq. 17 order) of a degree-(n_β, n_θ) polynomial to its
+    tensor-product Bernstein coefficients of degree (n_β + e, n_θ + e) on the box ``beta_range`` ×
+    ``theta_range`` (rad), e = ``elevation``.  Convex-hull property: on the box,
+    min_k b_k ≤ P ≤ max_k b_k — so ``b ≥ lo`` (``≤ hi``) is a *sufficient* condition for P ≥ lo
+    (≤ hi) everywhere in the box (not only at grid points), and the enclosure tightens as O(1/e)
+    with the elevation.  The corner coefficients are the corner values of P."""
+    where = "bernstein_matrix: "
+    nb, nt = int(degree[0]), int(degree[1])
+    if not isinstance(elevation, (int, np.integer)) or elevation < 0:
+        raise ValueError(f"{where}elevation must be a non-negative int, got {elevation!r}")
+    a, b = _interval("beta_range", beta_range, where)
+    c, d = _interval("theta_range", theta_range, where)
+    return np.kron(_bernstein_1d(nb, a, b, nb + elevation), _bernstein_1d(nt, c, d, nt + elevation))
+
+
+def bernstein_enclosure(polynomial, beta_range=SKEW_DOMAIN[0], theta_range=SKEW_DOMAIN[1], elevation: int = 8):
+    """Certified (lo, hi) with lo ≤ P(β, θ) ≤ hi on the whole box (min/max Bernstein coefficient)."""
+    x = np.asarray(polynomial.coefficients, dtype=float).ravel()
+    bern = bernstein_matrix(polynomial.degree, beta_range, theta_range, elevation) @ x
+    return float(bern.min()), float(bern.max())
+
+
+@dataclasses.dataclass(frozen=True)
+class BoxBound:
+    """``lower ≤ P(β, θ) ≤ upper`` on the whole box ``beta_rad`` × ``theta_rad`` (rad, intervals;
+    default the C22 domain β ∈ [0°, 90°], θ ∈ [−10°, 10°]), imposed through the sufficient condition
+    lower ≤ b_k ≤ upper on the Bernstein coefficients of degree elevation ``elevation``
+    (:func:`bernstein_matrix`): guaranteed over the continuum, slightly conservative (the gap closes
+    as the elevation grows).  Either bound may be None (a sign condition: ``upper=0`` for P ≤ 0)."""
+
+    lower: float | None = None
+    upper: float | None = None
+    beta_rad: tuple = SKEW_DOMAIN[0]
+    theta_rad: tuple = SKEW_DOMAIN[1]
+    elevation: int = 4
+    label: str = ""
+
+    def __post_init__(self):
+        where = f"BoxBound{'(' + self.label + ')' if self.label else ''}."
+        if self.lower is None and self.upper is None:
+            raise ValueError(f"{where}give lower, upper or both")
+        for name in ("lower", "upper"):
+            v = getattr(self, name)
+            if v is not None and not np.isfinite(v):
+                raise ValueError(f"{where}{name} must be finite, got {v!r}")
+        if self.lower is not None and self.upper is not None and not self.lower < self.upper:
+            raise ValueError(f"{where}lower must be < upper, got {self.lower!r} ≥ {self.upper!r}")
+        a, b = _interval("beta_rad", self.beta_rad, where)
+        c, d = _interval("theta_rad", self.theta_rad, where)
+        _check_angle("beta_rad", np.array([a, b]), math.pi, where)
+        _check_angle("theta_rad", np.array([c, d]), _HALF_PI, where)
+        if not isinstance(self.elevation, (int, np.integer)) or self.elevation < 0:
+            raise ValueError(f"{where}elevation must be a non-negative int, got {self.elevation!r}")
+
+    def rows(self, degree):
+        """(G, h, labels) with G x ≥ h the Bernstein conditions."""
+        Bm = bernstein_matrix(degree, self.beta_rad, self.theta_rad, self.elevation)
+        lab = self.label or (f"{self.lower}" if self.lower is not None else "") + " ≤ P ≤ " + (
+            f"{self.upper}" if self.upper is not None else "")
+        G, h, labels = [], [], []
+        if self.lower is not None:
+            G.append(Bm)
+            h.append(np.full(Bm.shape[0], self.lower))
+            labels += [f"{lab} [Bernstein {k} ≥ {self.lower:g}]" for k in range(Bm.shape[0])]
+        if self.upper is not None:
+            G.append(-Bm)
+            h.append(np.full(Bm.shape[0], -self.upper))
+            labels += [f"{lab} [Bernstein {k} ≤ {self.upper:g}]" for k in range(Bm.shape[0])]
+        return np.vstack(G), np.concatenate(h), labels
+
+
+def smoothness_matrix(degree, beta_range=SKEW_DOMAIN[0], theta_range=SKEW_DOMAIN[1]) -> np.ndarray:
+    """R (n, n), symmetric positive semi-definite, with xᵀR x = ∫∫ (P_uu² + 2 P_uv² + P_vv²) du dv the
+    thin-plate bending energy of P over the box in normalised coordinates u = (β − β_a)/(β_b − β_a),
+    v = (θ − θ_a)/(θ_b − θ_a) ∈ [0, 1] (so the two angles weigh alike although the θ range is ~9×
+    narrower).  Exact: Gauss–Legendre quadrature with n_β + 1 × n_θ + 1 nodes integrates the squared
+    second derivatives exactly.  Its null space is the planes a + bβ + cθ."""
+    where = "smoothness_matrix: "
+    nb, nt = int(degree[0]), int(degree[1])
+    a, b = _interval("beta_range", beta_range, where)
+    c, d = _interval("theta_range", theta_range, where)
+    gu, wu = np.polynomial.legendre.leggauss(nb + 1)
+    gv, wv = np.polynomial.legendre.leggauss(nt + 1)
+    u, v = 0.5 * (gu + 1), 0.5 * (gv + 1)
+    W = np.outer(0.5 * wu, 0.5 * wv).ravel()
+    bb, tt = np.meshgrid(a + (b - a) * u, c + (d - c) * v, indexing="ij")
+    R = np.zeros(((nb + 1) * (nt + 1),) * 2)
+    for db, dt, wgt in ((2, 0, 1.0), (1, 1, 2.0), (0, 2, 1.0)):
+        rows = np.asarray(_design_derivative((nb, nt), bb.ravel(), tt.ravel(), db, dt))
+        rows = rows * (b - a) ** db * (d - c) ** dt  # chain rule to the normalised coordinates
+        R += wgt * rows.T @ (W[:, None] * rows)
+    return 0.5 * (R + R.T)
+
+
+def _design_derivative(degree, beta_rad, theta_rad, d_beta, d_theta):
+    nb, nt = degree
+    pb = _powers(jnp.asarray(beta_rad), nb, d_beta)
+    pt = _powers(jnp.asarray(theta_rad), nt, d_theta)
+    return (pb[..., :, None] * pt[..., None, :]).reshape(pb.shape[:-1] + ((nb + 1) * (nt + 1),))
+
+
+def _penalty_rows(R, weight):
+    """L with LᵀL = weight R (symmetric square root), so the penalty is an appended least-squares block."""
+    w, V = np.linalg.eigh(R)
+    return np.sqrt(weight * np.clip(w, 0.0, None))[:, None] * V.T
+
+
+@dataclasses.dataclass(frozen=True)
+class CrossValidation:
+    """Leave-one-out cross-validation of the smoothness weight (:func:`cross_validate_smoothness`).
+
+    ``weights`` (n_w,) candidate weights; ``cv_rms`` (n_w,) RMS leave-one-out prediction error;
+    ``fit_rms`` (n_w,) RMS residual of the full fit; ``best_weight`` the minimiser of ``cv_rms``."""
+
+    weights: np.ndarray
+    cv_rms: np.ndarray
+    fit_rms: np.ndarray
+    best_weight: float
+
+
+def cross_validate_smoothness(beta_rad, theta_rad, values, degree, constraints: Sequence[Constraint] = (),
+                              weights=None, *, domain=SKEW_DOMAIN) -> CrossValidation:
+    """Choose the weight λ of the smoothness penalty λ xᵀR x (:func:`smoothness_matrix` on ``domain``)
+    by leave-one-out cross-validation of the equality-constrained fit: for each λ in ``weights``
+    (default 0 and 10^−8 … 10^0), refit without point k and predict it, for every k.  The equality
+    constraints are exact in every fold (same null space); inequality/box conditions are not part of
+    the CV (apply them at the chosen weight).  Returns :class:`CrossValidation`."""
+    where = "cross_validate_smoothness: "
+    _check_data(where, values, ("beta_rad", beta_rad, math.pi), ("theta_rad", theta_rad, _HALF_PI))
+    weights = np.concatenate([[0.0], np.logspace(-8, 0, 17)]) if weights is None else np.asarray(weights, float)
+    if weights.ndim != 1 or weights.size == 0 or np.any(weights < 0) or not np.all(np.isfinite(weights)):
+        raise ValueError(f"{where}weights: expected non-negative finite values, got {weights!r}")
+    degree = (int(degree[0]), int(degree[1]))
+    eqs = [c for c in constraints if c.sense == "eq"]
+    if len(eqs) != len(constraints):
+        raise ValueError(f"{where}constraints: only equalities take part in the cross-validation")
+    C, d, labels = constraint_matrix(eqs, degree)
+    pinv, Z, _ = _equality_structure(C, d, labels, where, "drop")
+    xp = pinv @ d
+    A = np.asarray(design_matrix(degree, theta_rad, beta_rad))
+    b = np.asarray(values, dtype=float)
+    R = smoothness_matrix(degree, *domain)
+    m = A.shape[0]
+    cv, fr = np.zeros(weights.size), np.zeros(weights.size)
+    for i, lam in enumerate(weights):
+        L = _penalty_rows(R, lam) @ Z
+        rhs_pen = -_penalty_rows(R, lam) @ xp
+
+        def solve(keep):
+            M = np.vstack([A[keep] @ Z, L])
+            r = np.concatenate([b[keep] - A[keep] @ xp, rhs_pen])
+            return xp + Z @ np.linalg.lstsq(M, r, rcond=None)[0]
+
+        errs = np.empty(m)
+        for k in range(m):
+            keep = np.arange(m) != k
+            errs[k] = b[k] - A[k] @ solve(keep)
+        cv[i] = np.sqrt(np.mean(errs**2))
+        fr[i] = np.sqrt(np.mean((b - A @ solve(np.ones(m, bool))) ** 2))
+    return CrossValidation(weights, cv, fr, float(weights[int(np.argmin(cv))]))
+
+
+def surface_range(polynomial, beta_range=SKEW_DOMAIN[0], theta_range=SKEW_DOMAIN[1], *, exclude=None, n: int = 91,
+                  elevation: int = 8) -> dict:
+    """Range of P over a box (rad): ``grid_min``/``grid_max`` on a dense n × n grid (optionally only the
+    points outside the box ``exclude`` = (β-interval, θ-interval), e.g. :data:`SKEW_DATA_HULL` for the
+    range *outside the data hull*), with ``argmin``/``argmax`` (β°, θ°), and the certified Bernstein
+    enclosure ``certified`` = (lo, hi) of the whole box (:func:`bernstein_enclosure`)."""
+    bg = np.linspace(*beta_range, n)
+    tg = np.linspace(*theta_range, n)
+    bb, tt = np.meshgrid(bg, tg, indexing="ij")
+    vals = np.asarray(polynomial(bb, tt))
+    mask = np.ones_like(vals, bool)
+    if exclude is not None:
+        (b0, b1), (t0, t1) = exclude
+        mask = ~((bb >= b0) & (bb <= b1) & (tt >= t0) & (tt <= t1))
+    v = np.where(mask, vals, np.nan)
+    kmin, kmax = np.nanargmin(v), np.nanargmax(v)
+    deg = lambda k: (float(np.degrees(bb.flat[k])), float(np.degrees(tt.flat[k])))  # noqa: E731
+    return {"grid_min": float(v.flat[kmin]), "grid_max": float(v.flat[kmax]), "argmin_deg": deg(kmin),
+            "argmax_deg": deg(kmax), "certified": bernstein_enclosure(polynomial, beta_range, theta_range, elevation)}

@@ -45,7 +45,7 @@ import numpy as np
 import optax
 from jaxtyping import Array
 
-from jaxaero._validate import check_finite, check_positive
+from jaxaero._validate import check_finite, check_float64, check_positive
 from jaxaero.aero.rational import (
     AdmittanceRFA,
     RationalFunctionApproximation,
@@ -257,6 +257,7 @@ def fit_rational(
     pole_floor: float | None = None,
     norm: str = "l2",
     minimax_iterations: int = 60,
+    allow_float32: bool = False,
 ) -> RationalFit:
     """Fit ``H(iK) ≈ Σ_j C_j (iK)^j + Σ_n C_n iK/(iK + d_n)`` by variable projection.
 
@@ -285,10 +286,13 @@ def fit_rational(
             certificate; typically a smaller max error and a larger RMS error than ``"l2"``.
         minimax_iterations: Lawson iterations of ``norm="max"`` (each a warm-started L-BFGS pole
             re-fit); the iterate with the smallest max error is returned.
+        allow_float32: fit in single precision when x64 is off (default: ``ValueError``; the projected
+            least-squares problem is ill-conditioned, cond ≫ 1e7, and loses the poles in float32).
 
     Returns:
         :class:`RationalFit` (poles ascending).
     """
+    check_float64("fit_rational", "rational-function fitting", allow_float32=allow_float32)
     terms = tuple(int(j) for j in terms)
     K, H, w, init = _check_inputs(K, H, weights, n_lags, terms, init_poles)
     if n_restarts < 1:
@@ -480,7 +484,8 @@ def _certificate(d, cond):
     )
 
 
-def fit_theodorsen(n_lags: int, k=None, **kw) -> tuple[RationalFit, np.ndarray, np.ndarray]:
+def fit_theodorsen(n_lags: int, k=None, *, allow_float32: bool = False, **kw
+                   ) -> tuple[RationalFit, np.ndarray, np.ndarray]:
     """Fit Theodorsen's ``C(k) ≈ c0 + Σ c_n ik/(ik + b_n)`` on ``k`` (default 400 log-spaced points in
     [0.01, 10]); the variable here is ``ik`` (poles b_n in k).  Returns (fit, amplitudes a_n = −c_n,
     poles b_n) — the R.T. Jones form ``1 − Σ a_n ik/(ik + b_n)`` when c0 ≈ 1.
@@ -488,10 +493,11 @@ def fit_theodorsen(n_lags: int, k=None, **kw) -> tuple[RationalFit, np.ndarray, 
     For given poles the coefficients come from the core's linear solve
     (:func:`jaxaero.aero.rational.solve_rational_coefficients`), the one behind
     :func:`jaxaero.aero.rational.fit_theodorsen_lags` (fixed poles, c0 fixed at 1); here the poles are
-    optimised as well (variable projection) and c0 is free."""
+    optimised as well (variable projection) and c0 is free.  Float64 required unless ``allow_float32``."""
+    check_float64("fit_theodorsen", "rational-function fitting", allow_float32=allow_float32)
     k = np.geomspace(0.01, 10.0, 400) if k is None else np.asarray(k, dtype=float)
     C = np.asarray(theodorsen(k))
-    fit = fit_rational(k, C, n_lags, terms=(0,), **kw)
+    fit = fit_rational(k, C, n_lags, terms=(0,), allow_float32=allow_float32, **kw)
     return fit, -np.asarray(fit.coefficients[1:]), np.asarray(fit.poles)
 
 
@@ -500,6 +506,7 @@ def fit_flutter_derivatives(K, fd, n_lags: int, *, shared: bool = True, relative
     at reduced frequencies K = Bω/U (m,).  With ``relative`` each entry is scaled by its largest |Q| so
     that every FD counts equally (the scaling is undone in the returned coefficients); all-zero entries
     (e.g. an unmeasured drag row) are fitted as zero.  ``fit.to_rfa()`` gives the RFA."""
+    check_float64("fit_flutter_derivatives", "rational-function fitting", allow_float32=kw.get("allow_float32", False))
     K = np.asarray(K, dtype=float)
     fd = np.asarray(fd, dtype=float)
     if fd.shape != K.shape + (3, 6):
@@ -524,6 +531,7 @@ def fit_admittance(K, chi, n_lags: int, **kw) -> tuple[AdmittanceRFA, RationalFi
     """Admittance RFA ``χ_jc(p) ≈ C0_jc + Σ_n C_{n,jc} p/(p + e_n)`` with poles shared by all entries,
     fitted to complex admittances ``chi`` (m, 3, 3) (rows D, L, M; columns u, v, w) at K = ωB/U (m,).
     Returns (:class:`~jaxaero.aero.rational.AdmittanceRFA`, the :class:`RationalFit`)."""
+    check_float64("fit_admittance", "rational-function fitting", allow_float32=kw.get("allow_float32", False))
     chi = np.asarray(chi)
     if chi.shape[1:] != (3, 3):
         raise ValueError(f"fit_admittance: chi must have shape (m, 3, 3), got {chi.shape}")

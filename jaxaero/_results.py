@@ -34,6 +34,14 @@ class RESULTS(eqx.Enumeration):
     static_divergence = "static (torsional) divergence occurs before flutter"
     not_converged = "the root finder did not converge"
     k_out_of_range = "the reduced frequency left the flutter-derivative table"
+    unstable = (
+        "the aeroelastic system is unstable at this mean speed (above flutter or divergence): no stationary "
+        "response"
+    )
+    unstable_at_u_min = (
+        "already unstable at the lowest speed of the sweep (a mode with negative damping at U_min: a "
+        "non-physical structure, e.g. negative damping, or U_min above the instability); no flutter speed"
+    )
 
 
 def status_code(item) -> np.ndarray | int:

@@ -30,6 +30,8 @@ Shape checks (:func:`check_shape`) use static shapes and therefore run under tra
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 from collections.abc import Callable, Sequence
 from typing import Union
 
@@ -46,6 +48,7 @@ __all__ = [
     "check_choice",
     "check_damping_ratio",
     "check_finite",
+    "check_float64",
     "check_grid",
     "check_in_range",
     "check_increasing",
@@ -58,6 +61,7 @@ __all__ = [
     "fmt_value",
     "is_concrete",
     "is_traced",
+    "traced_violations_as_nan",
 ]
 
 TRACED_POLICIES = ("skip", "error")
@@ -140,10 +144,43 @@ def _elementwise(name, value, where, traced, ok_np, ok_jnp, requirement, finite=
         return value
     if traced == "error":
         fin = "finite and " if finite else ""
-        return eqx.error_if(
+        return _traced_error_if(
             value, ~ok_jnp(value), f"{where}{name} must be {fin}{requirement} (a traced value was not)."
         )
     return value
+
+
+# ---------------------------------------------------------------------------------------------
+# Traced violations: raise at run time, or (inside status-reporting solvers) NaN
+# ---------------------------------------------------------------------------------------------
+
+#: How a ``traced="error"`` check reports a violation: ``"raise"`` (``eqx.error_if``, a run-time
+#: error) or ``"nan"`` (the checked value becomes NaN).  Set only by :func:`traced_violations_as_nan`.
+_TRACED_VIOLATIONS: contextvars.ContextVar[str] = contextvars.ContextVar("jaxaero_traced_violations", default="raise")
+
+
+@contextlib.contextmanager
+def traced_violations_as_nan():
+    """While tracing inside this context, a failed ``traced="error"`` check turns the checked value
+    into NaN instead of raising at run time.
+
+    For solvers whose contract is a status, not an exception (``flutter_speed``, ``divergence_speed``):
+    a NaN reaches their result and becomes the ``nonfinite``/``not_converged`` status, per design inside
+    ``vmap``, and the compiled program carries no host callback, so JAX's persistent compilation cache can
+    keep it (programs with callbacks are never written to it).  Affects tracing only: a program traced
+    outside the context keeps raising."""
+    token = _TRACED_VIOLATIONS.set("nan")
+    try:
+        yield
+    finally:
+        _TRACED_VIOLATIONS.reset(token)
+
+
+def _traced_error_if(value, pred, msg: str):
+    """``eqx.error_if(value, pred, msg)``, or NaN where ``pred`` inside :func:`traced_violations_as_nan`."""
+    if _TRACED_VIOLATIONS.get() == "nan" and jnp.issubdtype(jnp.result_type(value), jnp.inexact):
+        return jnp.where(pred, jnp.nan, value)
+    return eqx.error_if(value, pred, msg)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -166,7 +203,7 @@ def check_finite(
             raise ValueError(f"{where}{name}: non-finite value {fmt_value(v)}{at}.")
         return value
     if traced == "error":
-        return eqx.error_if(value, ~jnp.isfinite(value), f"{where}{name}: non-finite value (traced).")
+        return _traced_error_if(value, ~jnp.isfinite(value), f"{where}{name}: non-finite value (traced).")
     return value
 
 
@@ -221,7 +258,7 @@ def check_in_range(
             )
         return value
     if traced == "error":
-        return eqx.error_if(value, ~((value >= lo) & (value <= hi)), f"{where}{name} is outside {what}{hint}.")
+        return _traced_error_if(value, ~((value >= lo) & (value <= hi)), f"{where}{name} is outside {what}{hint}.")
     return value
 
 
@@ -232,6 +269,27 @@ def check_choice(name: str, value, choices: Sequence, where: str = "", *, what: 
             f"{where}{name}={value!r} is not a valid {what}; valid: {', '.join(map(repr, choices))}."
         )
     return value
+
+
+# ---------------------------------------------------------------------------------------------
+# Precision
+# ---------------------------------------------------------------------------------------------
+
+
+def check_float64(where: str, what: str = "flutter analysis", *, allow_float32: bool | None = None) -> None:
+    """``ValueError`` naming ``where`` unless JAX's default float is float64 (``jax_enable_x64``).
+
+    The one float32 refusal of jaxaero's eigen analyses, roots and fits (the library never flips the
+    global config; tests, the CLI and notebooks enable x64).  ``allow_float32``: ``None`` — the entry point
+    offers no opt-out; ``False`` — it does (the message names ``allow_float32=True``); ``True`` — accept.
+    """
+    if allow_float32 or jnp.zeros(()).dtype == jnp.float64:
+        return
+    optout = " (or pass allow_float32=True to accept single-precision results)" if allow_float32 is not None else ""
+    raise ValueError(
+        f"{where}: {what} needs float64; enable it with "
+        f"jax.config.update('jax_enable_x64', True) before creating arrays{optout}"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -261,7 +319,7 @@ def check_increasing(name: str, value, where: str = "", *, traced: str = "skip")
             )
         return value
     if traced == "error":
-        return eqx.error_if(value, ~jnp.all(jnp.diff(value) > 0), f"{where}{name} must be strictly increasing.")
+        return _traced_error_if(value, ~jnp.all(jnp.diff(value) > 0), f"{where}{name} must be strictly increasing.")
     return value
 
 

@@ -23,8 +23,10 @@ Self-excited models (:class:`AbstractSelfExcited`): :class:`NoSelfExcited`,
 :class:`LinearisedSelfExcited` (the motion terms of any memoryless force model, e.g. LQS: K17 eq. 6) and
 :class:`FlutterDerivativeSelfExcited` (18 flutter derivatives, scanlan-up, ``Q = ½ρU²K² S(S_FD + iD_FD)T``
 at K = Bω/U; aerodynamic damping and stiffness per frequency).  Admittances (:class:`AbstractAdmittance`):
-unit, Sears (complex, k = ωB/(2U)), Davenport (|χ|² of REFERENCE_CASES, applied as its square root),
-tabulated complex vs K.  Later models (RFA, issue 4) plug in by implementing ``section_matrix``.
+unit, Sears (complex, k = ωB/(2U)), Davenport in both readings of its expression D(f̂) (``davenport``:
+D = |χ|², applied as χ = sqrt(D); ``davenport-amplitude``/``iabse``: χ = D, as in the IABSE TG3.1
+benchmark; see :mod:`jaxaero.aero.admittance`), tabulated complex vs K.  Later models (RFA, issue 4)
+plug in by implementing ``section_matrix``.
 
 Peak factor (Davenport 1964): ``g = sqrt(2 ln(ν T)) + 0.5772/sqrt(2 ln(ν T))`` with the zero up-crossing
 rate ``ν = sqrt(m₂/m₀)`` (Hz), ``m_k = ∫ f^k S df``.
@@ -41,11 +43,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Complex, Float
 
+from ._results import RESULTS, first_failure
 from ._validate import check_positive
 from .aero.admittance import TabulatedAdmittance, davenport_admittance_squared, sears
 from .aero.derivatives import AbstractFlutterDerivatives
 from .aero.rational import fd_to_matrices
 from .conventions import inverse_reduced_velocity, reduced_frequency
+from .flutter.sweeps import pk_sweep
+from .flutter.systems import DerivativeSystem, LinearModelSystem, QuasiSteadySystem
 from .forces.base import AbstractForceModel, AbstractLinearForceModel, linearise
 from .structure import AbstractStructure
 from .wind.coherence import AbstractCoherence, node_positions
@@ -56,6 +61,9 @@ __all__ = [
     "UnitAdmittance",
     "SearsAdmittance",
     "DavenportAdmittance",
+    "DavenportAmplitudeAdmittance",
+    "ADMITTANCE_NAMES",
+    "admittance_from_name",
     "TabulatedAdmittanceModel",
     "AbstractSelfExcited",
     "NoSelfExcited",
@@ -65,6 +73,9 @@ __all__ = [
     "BuffetingAerodynamics",
     "BuffetingResponse",
     "buffeting_response",
+    "aeroelastic_system",
+    "aeroelastic_eigenvalues",
+    "aeroelastic_growth_rate",
     "frequency_grid",
     "davenport_peak_factor",
 ]
@@ -117,27 +128,64 @@ class SearsAdmittance(AbstractAdmittance):
     def __call__(self, f, U, B):
         f = jnp.asarray(f, dtype=float)
         k = 0.5 * reduced_frequency(2 * math.pi * f, U, B)  # Sears' k = ω (B/2) / U = K / 2
-        s = sears(k)[..., None, None]
-        mask = jnp.asarray(_force_mask(self.forces))
-        return jnp.where(mask, s, jnp.ones_like(s)) * jnp.ones((3, 3))
+        s = jnp.broadcast_to(sears(k)[..., None, None], k.shape + (3, 3))  # explicit (rank promotion)
+        mask = jnp.broadcast_to(jnp.asarray(_force_mask(self.forces)), s.shape)
+        return jnp.where(mask, s, jnp.ones_like(s))
 
 
 class DavenportAdmittance(AbstractAdmittance):
-    """Davenport's admittance ``|χ|² = 2(7f̂ − 1 + e^{−7f̂})/(7f̂)²``, f̂ = fB/U (REFERENCE_CASES; IABSE
-    TG3.1 buffeting), applied as the real amplitude ``χ = sqrt(|χ|²)`` on the rows in ``forces``
-    (default all)."""
+    """Davenport's expression read as the admittance *function* of the force spectrum (name
+    ``"davenport"``): ``|χ|² = D(f̂) = 2(7f̂ − 1 + e^{−7f̂})/(7f̂)²``, f̂ = fB/U, applied to the force
+    amplitudes as ``χ = sqrt(D)`` on the rows in ``forces`` (default all).  The other reading, used by
+    the IABSE TG3.1 benchmark, is :class:`DavenportAmplitudeAdmittance`; sources of both:
+    :mod:`jaxaero.aero.admittance`."""
 
     forces: str = eqx.field(static=True, default="DLM")
 
     def __check_init__(self):
         _force_mask(self.forces)
 
+    def _chi(self, fhat):
+        return jnp.sqrt(davenport_admittance_squared(fhat))
+
     def __call__(self, f, U, B):
         f = jnp.asarray(f, dtype=float)
-        chi = jnp.sqrt(davenport_admittance_squared(inverse_reduced_velocity(f, U, B)))[..., None, None]
-        mask = jnp.asarray(_force_mask(self.forces))
-        out = jnp.where(mask, chi, jnp.ones_like(chi)) * jnp.ones((3, 3))
+        chi = self._chi(inverse_reduced_velocity(f, U, B))
+        chi = jnp.broadcast_to(chi[..., None, None], chi.shape + (3, 3))  # explicit (rank promotion)
+        mask = jnp.broadcast_to(jnp.asarray(_force_mask(self.forces)), chi.shape)
+        out = jnp.where(mask, chi, jnp.ones_like(chi))
         return out.astype(jnp.result_type(out, jnp.complex64))
+
+
+class DavenportAmplitudeAdmittance(DavenportAdmittance):
+    """Davenport's expression multiplying the buffeting-force *amplitudes* (names
+    ``"davenport-amplitude"``, ``"iabse"``): ``χ = D(f̂) = 2(7f̂ − 1 + e^{−7f̂})/(7f̂)²``, so the force
+    spectrum carries D² (IABSE TG3.1 superstructure benchmark, REFERENCE_CASES.md step 1.1a)."""
+
+    def _chi(self, fhat):
+        return davenport_admittance_squared(fhat)
+
+
+#: Admittance names (case files ``[aero.admittance] kind``, CLI ``--admittance``) → class.  "iabse" is
+#: an alias of "davenport-amplitude"; "table" (measured χ) is built from data by the case loader.
+ADMITTANCE_NAMES = {
+    "unit": UnitAdmittance,
+    "sears": SearsAdmittance,
+    "davenport": DavenportAdmittance,
+    "davenport-amplitude": DavenportAmplitudeAdmittance,
+    "iabse": DavenportAmplitudeAdmittance,
+}
+
+
+def admittance_from_name(name: str, forces: str | None = None) -> AbstractAdmittance:
+    """The admittance called ``name`` (:data:`ADMITTANCE_NAMES`), on the force rows ``forces`` (letters
+    of "DLM"; default: Sears on L and M, Davenport on all, unit everywhere)."""
+    if name not in ADMITTANCE_NAMES:
+        raise ValueError(f"admittance {name!r}: unknown; valid: {', '.join(map(repr, ADMITTANCE_NAMES))}")
+    cls = ADMITTANCE_NAMES[name]
+    if cls is UnitAdmittance:
+        return cls()
+    return cls() if forces is None else cls(forces=forces)
 
 
 class TabulatedAdmittanceModel(AbstractAdmittance):
@@ -291,7 +339,12 @@ class BuffetingResponse(eqx.Module):
     Fields: ``f`` (n_f,) Hz; ``modal_psd`` (n_f, modes, modes) complex CSD of η [unit²/Hz];
     ``node_psd`` (n_f, nodes, 3) auto-spectra of (y [m²/Hz], z [m²/Hz], θ [rad²/Hz]) at nodes;
     ``node_std`` (nodes, 3) standard deviations (m, m, rad); ``modal_std`` (modes,);
-    ``node_m2`` (nodes, 3) second spectral moments ∫ f² S df; ``U`` (m/s).
+    ``node_m2`` (nodes, 3) second spectral moments ∫ f² S df; ``U`` (m/s);
+    ``status`` a :class:`jaxaero._results.RESULTS` item: ``successful``, ``unstable`` (the aeroelastic
+    system — structure plus the self-excited model — has an eigenvalue with Re λ ≥ 0 at U: above
+    flutter or divergence there is no stationary response, and ``node_std``/``modal_std`` are NaN
+    instead of a finite number from the formal integral) or ``nonfinite``; ``growth_rate`` the largest
+    Re λ (1/s) of the aeroelastic system at U (NaN when the stability check was skipped).
     """
 
     f: Float[Array, " nf"]
@@ -301,6 +354,8 @@ class BuffetingResponse(eqx.Module):
     modal_std: Float[Array, " modes"]
     node_m2: Float[Array, "nodes 3"]
     U: Float[Array, ""]
+    status: RESULTS
+    growth_rate: Float[Array, ""]
 
     def zero_upcrossing_rate(self) -> Float[Array, "nodes 3"]:
         """ν = sqrt(m₂/m₀) (Hz) per node and DOF."""
@@ -338,6 +393,53 @@ def frequency_grid(structure: AbstractStructure, f_max: float, f_min: float = 1e
     return np.geomspace(f_min, f_max, n)
 
 
+def aeroelastic_system(structure: AbstractStructure, aero: BuffetingAerodynamics):
+    """The flutter system (:mod:`jaxaero.flutter.systems`) whose stability decides whether the
+    frequency-domain response of ``aero.self_excited`` exists: :class:`LinearModelSystem` for
+    :class:`StateSpaceSelfExcited` (lag states included), :class:`QuasiSteadySystem` for
+    :class:`LinearisedSelfExcited`, :class:`DerivativeSystem` for :class:`FlutterDerivativeSelfExcited`
+    (p-k) and None for :class:`NoSelfExcited` (the structure alone).  Other self-excited models:
+    ``ValueError`` (pass ``check_stability=False`` to :func:`buffeting_response` and check yourself)."""
+    se = aero.self_excited
+    if isinstance(se, StateSpaceSelfExcited):
+        return LinearModelSystem(structure, se.model)
+    if isinstance(se, LinearisedSelfExcited):
+        return QuasiSteadySystem(structure, se.model)
+    if isinstance(se, FlutterDerivativeSelfExcited):
+        return DerivativeSystem(structure, se.derivatives, se.B, se.rho)
+    if isinstance(se, NoSelfExcited):
+        return None
+    raise ValueError(
+        f"aeroelastic_system: no stability check for a {type(se).__name__} self-excited model; pass "
+        "check_stability=False to buffeting_response"
+    )
+
+
+#: p-k sweep points from U/n to U used to track the modes of a flutter-derivative system up to U.
+PK_STABILITY_POINTS = 24
+
+
+def aeroelastic_eigenvalues(structure: AbstractStructure, aero: BuffetingAerodynamics, U):
+    """Eigenvalues λ (1/s, complex) of the aeroelastic system at mean speed U (m/s)
+    (:func:`aeroelastic_system`): every eigenvalue of the state matrix for state-space systems (lag
+    roots included), one converged p-k root per mode (tracked from U/24 to U) for flutter derivatives.
+    jit/vmap-safe in U."""
+    U = jnp.asarray(U, dtype=float)
+    system = aeroelastic_system(structure, aero)
+    if system is None:
+        return jnp.linalg.eigvals(structure.state_matrix())
+    if isinstance(system, DerivativeSystem):
+        Us = U * jnp.arange(1, PK_STABILITY_POINTS + 1) / PK_STABILITY_POINTS
+        return pk_sweep(system, Us).eigenvalues[-1]
+    return jnp.linalg.eigvals(system.state_matrix(U))
+
+
+def aeroelastic_growth_rate(structure: AbstractStructure, aero: BuffetingAerodynamics, U):
+    """Largest real part Re λ (1/s) of :func:`aeroelastic_eigenvalues` at mean speed U (m/s).  ≥ 0:
+    unstable (no stationary buffeting response).  jit/vmap-safe in U."""
+    return jnp.max(jnp.real(aeroelastic_eigenvalues(structure, aero, U)))
+
+
 def _trapz(y, x, axis=0):
     dx = jnp.diff(x)
     y0 = jnp.take(y, jnp.arange(y.shape[axis] - 1), axis=axis)
@@ -359,6 +461,7 @@ def buffeting_response(
     f_max: float | None = None,
     f_min: float = 1e-3,
     batch_size: int = 512,
+    check_stability: bool = True,
 ) -> BuffetingResponse:
     """Frequency-domain buffeting response of ``structure`` in turbulent wind of mean speed ``U``.
 
@@ -374,6 +477,9 @@ def buffeting_response(
         f_max: upper integration limit (Hz); default 5 × the highest natural frequency.  To compare with
             a simulated field use the generator's ``f_max``.
         batch_size: frequencies processed at once (memory ∝ batch_size · nodes²).
+        check_stability: check the aeroelastic system at U (:func:`aeroelastic_growth_rate`); when it is
+            unstable the response's ``status`` is ``RESULTS.unstable`` and its σ are NaN (issue 15.2:
+            above U_cr the integral of the spectra is finite on any finite grid but meaningless).
     Returns:
         :class:`BuffetingResponse`.
     """
@@ -401,8 +507,10 @@ def buffeting_response(
     if (np.diff(fc) <= 0).any() or fc[0] <= 0:
         raise ValueError("buffeting_response: f must be strictly increasing and > 0 (Hz)")
 
+    if check_stability:
+        aeroelastic_system(structure, aero)  # unsupported self-excited models fail here, concretely
     return _response(structure, aero, jnp.asarray(U, dtype=float), spectrum, coherence,
-                     jnp.asarray(positions, dtype=float), f, batch_size)
+                     jnp.asarray(positions, dtype=float), f, batch_size, check_stability)
 
 
 def _safe_sqrt(x):
@@ -411,7 +519,7 @@ def _safe_sqrt(x):
 
 
 @eqx.filter_jit
-def _response(structure, aero, U, spectrum, coherence, pos, f, batch_size):
+def _response(structure, aero, U, spectrum, coherence, pos, f, batch_size, check_stability):
     n_nodes = structure.n_nodes
     phi = structure.mode_shapes  # (n, 3, m)
     wts = structure.weights
@@ -442,4 +550,13 @@ def _response(structure, aero, U, spectrum, coherence, pos, f, batch_size):
     var = _trapz(Sq, f)
     m2 = _trapz(Sq * (f**2)[:, None, None], f)
     mvar = _trapz(jnp.real(jnp.diagonal(Seta, axis1=1, axis2=2)), f)
-    return BuffetingResponse(f, Seta, Sq, _safe_sqrt(var), _safe_sqrt(mvar), m2, U)
+    growth = aeroelastic_growth_rate(structure, aero, U) if check_stability else jnp.asarray(jnp.nan, var.dtype)
+    unstable = growth >= 0
+    std, mstd = _safe_sqrt(var), _safe_sqrt(mvar)
+    status = first_failure(
+        (unstable, RESULTS.unstable),
+        (~(jnp.all(jnp.isfinite(std)) & jnp.all(jnp.isfinite(mstd))), RESULTS.nonfinite),
+    )
+    std = jnp.where(unstable, jnp.nan, std)
+    mstd = jnp.where(unstable, jnp.nan, mstd)
+    return BuffetingResponse(f, Seta, Sq, std, mstd, m2, U, status, growth)

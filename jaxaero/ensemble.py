@@ -1,8 +1,11 @@
 """Monte Carlo buffeting ensembles: time-domain runs vmapped over PRNG keys and mean speeds with the
 statistics accumulated in the scan carry (memory independent of the record length).
 
-One ensemble member = one turbulent field (:class:`jaxaero.wind.SpectralRepresentation`, key in →
-field out) and one coupled aeroelastic run with any force model, integrated exactly as
+One ensemble member = one turbulent field and one coupled aeroelastic run with any force model.  The
+field is either a record materialised before the run (:class:`jaxaero.wind.SpectralRepresentation`, key in
+→ record out; memory ∝ record length) or generated block by block inside the scan
+(:class:`jaxaero.wind.streaming.StreamingTurbulence`: one FFT block of filtered white noise per Welch
+half-segment; memory independent of the record length).  The run is integrated exactly as
 :func:`jaxaero.simulate.simulate` does (classical RK4 at a fixed step, internal aerodynamic states
 integrated with the structure, the model's discrete ``update`` once per step, divergence/non-finite
 status with the state frozen at its last valid value).  Instead of saving the trajectory the scan
@@ -43,9 +46,10 @@ from jaxtyping import Array, Float, Int
 from ._results import RESULTS, maybe_throw, status_name
 from .forces.base import AbstractForceModel
 from .simulate import CoupledStep, _matvec, _nested_scan
-from .structure import AbstractStructure
+from .structure import AbstractStructure, check_record_length
 from .wind.deterministic import AbstractWind
 from .wind.stochastic import SpectralRepresentation
+from .wind.streaming import StreamingTurbulence, TurbulenceStream
 
 __all__ = [
     "MemberStatistics",
@@ -99,19 +103,6 @@ def welch_frequencies(nperseg: int, dt: float) -> np.ndarray:
     return np.fft.rfftfreq(int(nperseg), d=float(dt))
 
 
-def _coupled_step_factory(structure, model, wind, dt, divergence_limit, dtype):
-    """The simulator's coupled step (:class:`jaxaero.simulate.CoupledStep`) with an observation of
-    (q at every node, η) at the start of each step.  Returns (carry0_fn, step)."""
-    stepper = CoupledStep(structure, model, wind, float(dt), tuple(float(v) for v in divergence_limit))
-    phi = structure.mode_shapes.reshape(structure.n_nodes * 3, structure.n_modes)
-
-    def step(carry):
-        carry, (eta, _, _) = stepper.step(carry)
-        return carry, jnp.concatenate([_matvec(phi, eta), eta])
-
-    return stepper.init, step
-
-
 # ------------------------------------------------------------------------------------------------
 # Streaming accumulators
 # ------------------------------------------------------------------------------------------------
@@ -136,10 +127,93 @@ def _check_int(name, v, minimum):
     return int(v)
 
 
+def _streamed_layout(dt, wind_dt, where):
+    """(samples per step r, steps per sample q) with one of them 1: the wind of a
+    :class:`~jaxaero.wind.streaming.StreamingTurbulence` must be sampled at dt/r or q·dt."""
+    ratio = float(dt) / float(wind_dt)
+    for r_, q_ in ((round(ratio), 1), (1, round(1 / ratio))):
+        if r_ >= 1 and q_ >= 1 and abs(r_ / q_ - ratio) <= 1e-9 * max(ratio, 1.0):
+            return int(r_), int(q_)
+    raise ValueError(f"{where}the wind sample interval {wind_dt} s must be dt/r or q·dt (r, q integers) for "
+                     f"dt = {dt} s")
+
+
+def _block_runner(stepper, observe, wind, dt, unroll, checkpoint, n_steps_layout):
+    """``run(c, length) -> (c, outputs (length, channels))`` for ``length`` steps from carry
+    ``c = (simulation carry, wind state)``; a fixed wind (``AbstractWind``) is evaluated inside the
+    step, a :class:`~jaxaero.wind.streaming.TurbulenceStream` generates its next block first (one FFT
+    convolution) and hands each step the piecewise-linear wind of its own interval."""
+
+    def one(sim, w):
+        st = stepper if w is None else eqx.tree_at(lambda s: s.wind, stepper, w)
+        sim, out = st.step(sim)
+        return sim, observe(out)
+
+    if not isinstance(wind, TurbulenceStream):
+        def run(c, length):
+            sim, ws = c
+            sim, outs = jax.lax.scan(lambda cc, _: one(cc, None), sim, None, length=length,
+                                     unroll=min(unroll, length))
+            return (sim, ws), outs
+    else:
+        r, q = n_steps_layout
+        dt_w = wind.dt
+        hop_m, hop_fft = None, None
+
+        def run(c, length):
+            sim, ws = c
+            a = ws[2]
+            if r >= 1 and q == 1:  # r wind samples per step
+                m = length * r
+                ws_new, W = wind.block(ws, m, hop_fft if m == hop_m else None)
+                xs = (W[:-1].reshape((length, r) + W.shape[1:]), W[r::r])
+
+                def body(cc, x):
+                    S = jnp.concatenate([x[0], x[1][None]], axis=0)
+                    t0 = (cc[3] * dt).astype(S.dtype)
+                    return one(cc, wind.window_wind(S, t0))
+
+                sim, outs = jax.lax.scan(body, sim, xs, unroll=min(unroll, length))
+                return (sim, ws_new), outs
+            J, e = divmod(length, q)  # q steps per wind sample interval
+            m = J + (1 if e else 0)
+            ws_new, W = wind.block(ws, m, hop_fft if m == hop_m else None)
+
+            def interval(cc, x, n):
+                S = jnp.stack([x[0], x[1]])
+                w = wind.window_wind(S, ((a + x[2]) * dt_w).astype(S.dtype))
+                return jax.lax.scan(lambda c2, _: one(c2, w), cc, None, length=n, unroll=min(unroll, n))
+
+            outs = []
+            if J:
+                sim, o = jax.lax.scan(lambda cc, x: interval(cc, x, q), sim, (W[:J], W[1 : J + 1], jnp.arange(J)))
+                outs.append(o.reshape((J * q,) + o.shape[2:]))
+            if e:
+                sim, o = interval(sim, (W[J], W[J + 1], jnp.asarray(J)), e)
+                outs.append(o)
+            return (sim, ws_new), jnp.concatenate(outs) if len(outs) > 1 else outs[0]
+
+        def set_hop(m, fft):
+            nonlocal hop_m, hop_fft
+            hop_m, hop_fft = m, fft
+
+        run.set_hop = set_hop
+
+    if checkpoint:
+        base = run
+
+        def run(c, length):
+            return jax.checkpoint(lambda cc: base(cc, length))(c)
+
+        if hasattr(base, "set_hop"):
+            run.set_hop = base.set_hop
+    return run
+
+
 def streaming_statistics(
     structure: AbstractStructure,
     model: AbstractForceModel,
-    wind: AbstractWind,
+    wind: AbstractWind | TurbulenceStream,
     *,
     dt: float,
     n_steps: int,
@@ -149,6 +223,7 @@ def streaming_statistics(
     eta_dot0=None,
     divergence_limit: tuple[float, float] = (50.0, 1.0),
     checkpoint: bool = False,
+    unroll: int = 1,
     throw: bool = False,
 ) -> MemberStatistics:
     """One coupled run (as :func:`jaxaero.simulate.simulate`) returning streaming statistics of the
@@ -156,14 +231,22 @@ def streaming_statistics(
     ``grad`` (through the scan) apply.  ``nperseg`` (even) is the Welch segment length in samples; the
     statistics window must hold at least one segment.  ``checkpoint=True`` runs every Welch half-segment
     block (nperseg/2 steps, and the discarded start in chunks of that length) under ``jax.checkpoint``:
-    reverse-mode memory O(n/nperseg + nperseg) instead of O(n), same numbers.  ``throw=True`` raises on a
-    non-successful status
-    (``equinox.error_if``) instead of returning it."""
+    reverse-mode memory O(n/nperseg + nperseg) instead of O(n), same numbers.  ``unroll``: time steps
+    per iteration of the compiled loops (static; same numbers).  ``throw=True`` raises on a
+    non-successful status (``equinox.error_if``) instead of returning it.
+
+    ``wind`` is any :class:`~jaxaero.wind.AbstractWind` (e.g. a record of
+    :class:`~jaxaero.wind.SpectralRepresentation`) or a :class:`~jaxaero.wind.streaming.TurbulenceStream`
+    (``StreamingTurbulence.stream(key, U)``): the turbulence is then generated block by block inside the
+    scan, one block per Welch half-segment, so memory does not grow with ``n_steps``.  Its sample interval
+    must be dt/r or q·dt; with q > 1, nperseg/2 and ``discard_steps`` must be multiples of q (the
+    wind between samples is linear in time, as for a ``TimeSeriesWind``)."""
     if not (float(dt) > 0):
         raise ValueError(f"dt must be > 0, got {dt!r}")
     n_steps = _check_int("n_steps", n_steps, 1)
     discard_steps = _check_int("discard_steps", discard_steps, 0)
     nperseg = _check_int("nperseg", nperseg, 2)
+    unroll = _check_int("unroll", unroll, 1)
     if nperseg % 2:
         raise ValueError(f"nperseg must be even, got {nperseg}")
     n_stat = n_steps - discard_steps
@@ -172,75 +255,123 @@ def streaming_statistics(
             f"the statistics window n_steps - discard_steps = {n_stat} samples is shorter than one Welch "
             f"segment (nperseg = {nperseg})"
         )
-    wind.check_covers(n_steps * dt)
     hop = nperseg // 2
+    streamed = isinstance(wind, TurbulenceStream)
+    layout = None
+    if streamed:
+        layout = _streamed_layout(dt, wind.dt, "streaming_statistics: ")
+        q = layout[1]
+        if hop % q or discard_steps % q:
+            raise ValueError(
+                f"streaming_statistics: with wind samples every q = {q} steps, nperseg/2 = {hop} and "
+                f"discard_steps = {discard_steps} must be multiples of q"
+            )
+    else:
+        wind.check_covers(n_steps * dt)
     n_blocks = n_stat // hop
     rest = n_stat - n_blocks * hop
     dtype = structure.mode_shapes.dtype
     n_modes, n_nodes = structure.n_modes, structure.n_nodes
     eta0 = jnp.zeros(n_modes, dtype) if eta0 is None else jnp.asarray(eta0, dtype)
     eta_dot0 = jnp.zeros(n_modes, dtype) if eta_dot0 is None else jnp.asarray(eta_dot0, dtype)
-    carry0_fn, step = _coupled_step_factory(structure, model, wind, dt, divergence_limit, dtype)
-    carry = carry0_fn(eta0, eta_dot0)
     n_ch = 3 * n_nodes + n_modes
     n_q = 3 * n_nodes
+    phi = structure.mode_shapes.reshape(n_q, n_modes)
 
+    def observe(out):
+        eta = out[0]
+        return jnp.concatenate([_matvec(phi, eta), eta])
+
+    limit = tuple(float(v) for v in divergence_limit)
+    if streamed:
+        ws = wind.init()
+        x0 = wind.first_sample(ws)
+        w0 = wind.window_wind(jnp.stack([x0, x0]), 0.0)
+        stepper = CoupledStep(structure, model, w0, float(dt), limit)
+        r, q = layout
+        hop_m = hop * r // q
+        run = _block_runner(stepper, observe, wind, dt, unroll, checkpoint, layout)
+        run.set_hop(hop_m, wind.filter_spectrum(ws, hop_m))
+    else:
+        ws = None
+        stepper = CoupledStep(structure, model, wind, float(dt), limit)
+        run = _block_runner(stepper, observe, wind, dt, unroll, checkpoint, None)
+    carry = (stepper.init(eta0, eta_dot0), ws)
+
+    # The discarded start: a fixed wind runs it as one scan; a stream runs its remainder modulo nperseg/2
+    # first and its whole half-segments inside the statistics scan below, with the statistics masked (one
+    # compiled copy of the step for all of them).
+    n_pre = discard_steps // hop if streamed else 0
     if discard_steps:
-        carry, _ = _nested_scan(lambda c, _: (step(c)[0], None), carry, discard_steps, 1,
-                                checkpoint=hop if checkpoint else None)
+        if streamed:
+            tail = discard_steps - n_pre * hop
+            if tail:
+                carry, _ = run(carry, tail)
+        else:
+            sim, _ = _nested_scan(lambda c, _: (stepper.step(c)[0], None), carry[0], discard_steps, 1,
+                                  unroll=unroll, checkpoint=hop if checkpoint else None)
+            carry = (sim, ws)
 
     window = (0.5 - 0.5 * jnp.cos(2 * jnp.pi * jnp.arange(nperseg) / nperseg)).astype(dtype)
     scale = dt / jnp.sum(window**2)
     nf = hop + 1
     onesided = jnp.full(nf, 2.0, dtype).at[0].set(1.0).at[-1].set(1.0)
 
-    def block_scan(c, length):
-        return jax.lax.scan(lambda cc, _: step(cc), c, None, length=length)
-
-    if checkpoint:
-        block_scan = jax.checkpoint(block_scan, static_argnums=(1,))
-
     big = jnp.asarray(jnp.inf, dtype)
     mom0 = (jnp.asarray(0, dtype), jnp.zeros(n_ch, dtype), jnp.zeros(n_ch, dtype),
             jnp.full(n_ch, -big), jnp.full(n_ch, big))
-    # first block (no complete segment yet)
-    carry, blk = block_scan(carry, hop)
-    mom = _moments_merge(mom0, blk)
     psd0 = jnp.zeros((n_q, nf), dtype)
+    prev0 = jnp.zeros((hop, n_q), dtype)
 
-    def outer(c, _):
+    def outer(c, i):
+        # half-segment i: its samples enter the moments from i = n_pre on, and the Welch segment (previous
+        # half + this one) from i = n_pre + 1 on (selects: the same arithmetic as unmasked updates)
         sim, mom, prev, psd = c
-        sim, blk = block_scan(sim, hop)
-        mom = _moments_merge(mom, blk)
+        sim, blk = run(sim, hop)
+        merged = _moments_merge(mom, blk)
+        mom = jax.tree_util.tree_map(lambda a, b: jnp.where(i >= n_pre, a, b), merged, mom)
         seg = jnp.concatenate([prev, blk[:, :n_q]], axis=0)  # (nperseg, n_q)
         seg = seg - jnp.mean(seg, axis=0, keepdims=True)
         X = jnp.fft.rfft(seg * window[:, None], axis=0)
-        psd = psd + (jnp.abs(X) ** 2).T * scale * onesided[None, :]
+        psd = jnp.where(i >= n_pre + 1, psd + (jnp.abs(X) ** 2).T * scale * onesided[None, :], psd)
         return (sim, mom, blk[:, :n_q], psd), None
 
-    (carry, mom, _, psd), _ = jax.lax.scan(outer, (carry, mom, blk[:, :n_q], psd0), None, length=n_blocks - 1)
+    (carry, mom, _, psd), _ = jax.lax.scan(outer, (carry, mom0, prev0, psd0), jnp.arange(n_pre + n_blocks))
     if rest:
-        carry, blk = block_scan(carry, rest)
+        carry, blk = run(carry, rest)
         mom = _moments_merge(mom, blk)
     n_seg = n_blocks - 1
     psd = psd / n_seg
-    _, status, div_step, _, _ = carry
+    _, status, div_step, _, _ = carry[0]
     status = maybe_throw(status, throw, "streaming_statistics")
     count, mean, m2, mx, mn = mom
     std = jnp.sqrt(m2 / count)
-    q = lambda a: a[:n_q].reshape(n_nodes, 3)  # noqa: E731
-    e = lambda a: a[n_q:]  # noqa: E731
+    q_ = lambda a: a[:n_q].reshape(n_nodes, 3)  # noqa: E731
+    e_ = lambda a: a[n_q:]  # noqa: E731
     return MemberStatistics(
-        count=jnp.asarray(n_stat), q_mean=q(mean), q_std=q(std), q_max=q(mx), q_min=q(mn),
-        eta_mean=e(mean), eta_std=e(std), eta_max=e(mx), eta_min=e(mn),
+        count=jnp.asarray(n_stat), q_mean=q_(mean), q_std=q_(std), q_max=q_(mx), q_min=q_(mn),
+        eta_mean=e_(mean), eta_std=e_(std), eta_max=e_(mx), eta_min=e_(mn),
         q_psd=psd.reshape(n_nodes, 3, nf), n_segments=jnp.asarray(n_seg), status=status, diverged_step=div_step,
     )
+
+
+def _default_steps(generator, dt, where):
+    if isinstance(generator, StreamingTurbulence):
+        raise ValueError(f"{where}n_steps is required with a StreamingTurbulence generator (it has no record "
+                         "length)")
+    return int(math.floor((generator.n_samples - 1) * generator.dt / dt + 1e-9))
+
+
+def _check_generator(generator, where):
+    if not isinstance(generator, (SpectralRepresentation, StreamingTurbulence)):
+        raise ValueError(f"{where}generator must be a SpectralRepresentation or a StreamingTurbulence, got "
+                         f"{type(generator).__name__}")
 
 
 def member_statistics(
     structure: AbstractStructure,
     model: AbstractForceModel,
-    generator: SpectralRepresentation,
+    generator: SpectralRepresentation | StreamingTurbulence,
     key,
     U,
     *,
@@ -250,19 +381,27 @@ def member_statistics(
     nperseg: int = 1024,
     divergence_limit: tuple[float, float] = (50.0, 1.0),
     checkpoint: bool = False,
+    unroll: int = 1,
     throw: bool = False,
 ) -> MemberStatistics:
-    """One ensemble member: field ``generator.sample(key, U)`` then :func:`streaming_statistics`.
-    ``dt`` defaults to the generator's; ``n_steps`` to the whole record.  Vmappable over key, U and any
-    array in structure/model (designs); differentiable w.r.t. them with the key held fixed (common
-    random numbers)."""
+    """One ensemble member: the field of ``generator`` for (key, U) then :func:`streaming_statistics`.
+    A :class:`~jaxaero.wind.SpectralRepresentation` materialises its record (``generator.sample``); a
+    :class:`~jaxaero.wind.streaming.StreamingTurbulence` is generated block by block inside the scan
+    (``generator.stream``; memory independent of ``n_steps``, which is then required).  ``dt`` defaults
+    to the generator's; ``n_steps`` to the whole record.  Vmappable over key, U and any array in
+    structure/model (designs); differentiable w.r.t. them with the key held fixed (common random
+    numbers)."""
+    _check_generator(generator, "member_statistics: ")
     dt = generator.dt if dt is None else float(dt)
     if n_steps is None:
-        n_steps = int(math.floor((generator.n_samples - 1) * generator.dt / dt + 1e-9))
-    wind = generator.sample(key, U)
+        n_steps = _default_steps(generator, dt, "member_statistics: ")
+    if isinstance(generator, StreamingTurbulence):
+        wind = generator.stream(key, U)
+    else:
+        wind = generator.sample(key, U)
     return streaming_statistics(structure, model, wind, dt=dt, n_steps=n_steps, discard_steps=discard_steps,
                                 nperseg=nperseg, divergence_limit=divergence_limit, checkpoint=checkpoint,
-                                throw=throw)
+                                unroll=unroll, throw=throw)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -344,6 +483,11 @@ class _Progress:
         self.stream.flush()
 
 
+#: Members vmapped together on one CPU device (:func:`run_ensemble`'s ``tile``): beyond ≈ 1,000 the vmapped
+#: step's buffers (and each member's wind and Welch blocks) leave the core's cache (benchmarks/ensemble.py).
+_CPU_TILE = 512
+
+
 def _resolve_devices(devices):
     if devices is None:
         return None
@@ -357,19 +501,30 @@ def _resolve_devices(devices):
 def _batched_members(structure, model, generator, key_data, U, options):
     """vmap of :func:`member_statistics` over (raw key data, U); module level so that repeated ensembles
     with the same shapes and options reuse one compilation."""
-    n_steps, dt_run, discard_steps, nperseg, limit = options
+    n_steps, dt_run, discard_steps, nperseg, limit, checkpoint, unroll, tile = options
 
     def member(kd, u):
         return member_statistics(structure, model, generator, jax.random.wrap_key_data(kd), u, n_steps=n_steps,
-                                 dt=dt_run, discard_steps=discard_steps, nperseg=nperseg, divergence_limit=limit)
+                                 dt=dt_run, discard_steps=discard_steps, nperseg=nperseg, divergence_limit=limit,
+                                 checkpoint=checkpoint, unroll=unroll)
 
-    return jax.vmap(member)(key_data, U)
+    b = U.shape[0]
+    if tile is None or b <= tile:
+        return jax.vmap(member)(key_data, U)
+    # cache blocking: sub-batches of ``tile`` members one after another (lax.map), so the working set of a
+    # step stays in cache; the members' arithmetic is unchanged
+    n_t = -(-b // tile)
+    pad = n_t * tile - b
+    kd = jnp.concatenate([key_data, jnp.repeat(key_data[-1:], pad, axis=0)]) if pad else key_data
+    uu = jnp.concatenate([U, jnp.repeat(U[-1:], pad)]) if pad else U
+    out = jax.lax.map(lambda a: jax.vmap(member)(*a), (kd.reshape((n_t, tile) + kd.shape[1:]), uu.reshape(n_t, tile)))
+    return jax.tree_util.tree_map(lambda a: a.reshape((n_t * tile,) + a.shape[2:])[:b], out)
 
 
 def run_ensemble(
     structure: AbstractStructure,
     model: AbstractForceModel,
-    generator: SpectralRepresentation,
+    generator: SpectralRepresentation | StreamingTurbulence,
     U,
     n_samples: int,
     *,
@@ -383,6 +538,9 @@ def run_ensemble(
     devices="all",
     progress: bool = False,
     divergence_limit: tuple[float, float] = (50.0, 1.0),
+    checkpoint: bool = False,
+    unroll: int = 1,
+    tile: int | None = None,
     throw: bool = False,
 ) -> EnsembleResult:
     """Monte Carlo ensemble of ``n_samples`` members at every mean speed in ``U``.
@@ -395,9 +553,20 @@ def run_ensemble(
     flutter) gets its own status without affecting the others.  Returns :class:`EnsembleResult`;
     ``throw=True`` instead raises ``ValueError`` (after the whole batch ran) when any member did not
     succeed, with the per-speed status counts.
+
+    ``generator``: a :class:`~jaxaero.wind.SpectralRepresentation` (each member's record materialised,
+    memory ∝ chunk × record) or a :class:`~jaxaero.wind.streaming.StreamingTurbulence` (turbulence
+    generated in blocks inside the scan, memory ∝ chunk × (states + one block), independent of the
+    record; ``n_steps`` required).  ``checkpoint`` and ``unroll`` are passed to
+    :func:`streaming_statistics` (gradient memory per Welch block; steps per loop iteration).  ``tile``:
+    members vmapped together inside a chunk, the sub-batches of a larger chunk running one after another
+    (cache blocking; default 512 on a single CPU device — larger vmapped batches spill the step's working
+    set out of cache and run slower per member — else the whole chunk); same results.
     """
     n_samples = _check_int("n_samples", n_samples, 1)
     chunk_size = _check_int("chunk_size", chunk_size, 1)
+    unroll = _check_int("unroll", unroll, 1)
+    _check_generator(generator, "run_ensemble: ")
     U = np.atleast_1d(np.asarray(U, dtype=float))
     if U.ndim != 1 or not np.all(np.isfinite(U)) or (U <= 0).any():
         raise ValueError(f"U: mean speeds must be finite and > 0 (m/s), got {U!r}")
@@ -412,7 +581,8 @@ def run_ensemble(
         raise ValueError(f"keys: expected {n_samples} keys, got {key_data.shape[0]}")
     dt_run = generator.dt if dt is None else float(dt)
     if n_steps is None:
-        n_steps = int(math.floor((generator.n_samples - 1) * generator.dt / dt_run + 1e-9))
+        n_steps = _default_steps(generator, dt_run, "run_ensemble: ")
+    check_record_length(structure, (n_steps - discard_steps) * dt_run, "run_ensemble: ")  # issue #15, item 8
 
     n_U = U.shape[0]
     flat_U = np.repeat(U, n_samples)
@@ -423,7 +593,15 @@ def run_ensemble(
     chunk = -(-min(chunk_size, total) // n_dev) * n_dev
     dtype = structure.mode_shapes.dtype
 
-    options = (n_steps, dt_run, discard_steps, nperseg, tuple(float(v) for v in divergence_limit))
+    if tile is None:
+        platform = (jax.devices()[0] if devs is None else devs[0]).platform
+        tile = _CPU_TILE if (devs is None and platform == "cpu") else None
+    elif devs is not None:
+        raise ValueError("tile: sub-batches are for a single device (devices=None); got a device list too")
+    else:
+        tile = _check_int("tile", tile, 1)
+    options = (n_steps, dt_run, discard_steps, nperseg, tuple(float(v) for v in divergence_limit), bool(checkpoint),
+               unroll, tile)
     batched = lambda kd, uu: _batched_members(structure, model, generator, kd, uu.astype(dtype), options)  # noqa: E731
     if devs is not None:
         mesh = Mesh(np.asarray(devs), ("batch",))

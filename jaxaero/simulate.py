@@ -23,17 +23,45 @@ the model's domain are reported as a status, an item of :class:`jaxaero._results
 state is frozen at its last valid value, so a diverging sample in a ``vmap`` batch never poisons its
 neighbours with NaN.  Everything is a pure function of its inputs: ``jax.jit``, ``jax.vmap``
 and ``jax.grad`` work through both drivers (tests prove each).
+
+Guards before compiling (concrete inputs; skipped for traced ones, i.e. inside a user's
+``jit``/``vmap``/``grad``):
+
+* the run: ``dt`` finite, > 0 and a normal float; ``n_steps`` a positive int below
+  :data:`MAX_STEPS` (and, in float32, below the ≈ 4·10⁶ steps after which ``t = k·Δt`` no longer
+  resolves a half step); ``save_every`` a positive int dividing ``n_steps`` (never silently lengthened);
+* the record: :func:`record_bytes` (n_steps/save_every samples × (1 + 2 n_modes + 6 n_nodes) floats ×
+  itemsize × ``batch``) against ``max_record_bytes`` (default half of the available memory,
+  :func:`available_memory_bytes`); a refusal says how much and suggests ``save_every`` or the streaming
+  statistics of :mod:`jaxaero.ensemble`;
+* the step: :func:`step_stability` linearises the coupled right-hand side at the initial state
+  (Jacobian of exactly what is integrated, aerodynamic states included) and compares every eigenvalue
+  λ with RK4's stability region |R(λΔt)| ≤ 1 (boundary ≈ 2.785 on the negative real axis, 2√2 ≈ 2.828
+  on the imaginary axis).  A physically stable mode (Re λ ≤ 0) pushed outside the region means the run
+  would diverge *numerically*: ``stability="error"`` (default) refuses with the largest stable Δt,
+  ``"warn"`` warns, ``"off"`` skips.  A mode with Re λ > 0 is a *physical* instability (flutter,
+  galloping, divergence): the run goes ahead and its ``diverged`` status is physical.  A Δt so small
+  that one period of the fastest mode takes more than :data:`MAX_STEPS` steps (or that a step would
+  not change the state: max |λ|Δt below 100 machine epsilons) is refused too.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import os
+import warnings
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float, Int
 
 from ._results import RESULTS, maybe_throw
 from ._results import where as status_where
+from ._validate import is_traced
 from .forces.base import AbstractForceModel, Kinematics, prepare
 from .integrate import rk4_step
 from .structure import AbstractStructure, ModalStructure
@@ -47,8 +75,15 @@ class SimulationResult(eqx.Module):
     velocities; ``q`` (n_save, n_nodes, 3) section displacements (y, z, θ); ``forces`` (n_save, n_nodes, 3)
     section forces (D, L, M) per unit length; ``status`` a :class:`~jaxaero._results.RESULTS` item
     (``successful``, ``diverged``, ``nonfinite`` or ``out_of_range``; batched under ``vmap``);
-    ``diverged_step`` step index at which the run diverged (−1 if it did not); ``final_eta``,
+    ``diverged_step`` step index at which the run diverged (−1 if it did not); ``n_valid`` the number of
+    saved samples taken before the failure (all of them for a successful run); ``final_eta``,
     ``final_eta_dot``, ``final_state`` the state after the last step.
+
+    After a failure every per-step output is frozen the same way as the state: the samples after the
+    first ``n_valid`` all repeat the state the run was frozen at (the last valid one, at
+    ``diverged_step``) and the last finite section forces (zeros if the forces were never finite, e.g.
+    a NaN wind speed), so a failed member of a batch holds finite numbers and its ``status`` says why;
+    statistics should use the first ``n_valid`` samples (:func:`jaxaero.io.result_summary` does).
     """
 
     t: Float[Array, " save"]
@@ -61,6 +96,7 @@ class SimulationResult(eqx.Module):
     final_eta: Float[Array, " modes"]
     final_eta_dot: Float[Array, " modes"]
     final_state: object
+    n_valid: Int[Array, ""]
 
     @property
     def ok(self):
@@ -88,20 +124,114 @@ class ForcedMotionResult(eqx.Module):
 
 
 def _matvec(a, x):
-    """a @ x; for tiny matrices a fused broadcast-multiply-sum, which XLA on CPU runs far faster than a
-    dot call inside a scan step."""
+    """a @ x; for tiny matrices an explicit sum of scaled columns, Σ_j a[:, j] x_j — pure elementwise
+    work that XLA on CPU fuses with its neighbours.  (A dot call is far slower inside a scan step, and a
+    multiply–reduce is handed to a separate library kernel at batch sizes ≥ 1024 under ``vmap``, which
+    breaks the fusion and made ensemble throughput fall with batch size.)"""
     if a.size <= 1024:
-        return jnp.sum(a * x[..., None, :], axis=-1)  # explicit: (m, n) * (1, n)
+        acc = a[..., :, 0] * x[..., 0:1]
+        for j in range(1, a.shape[-1]):
+            acc = acc + a[..., :, j] * x[..., j : j + 1]
+        return acc
     return a @ x
 
 
-def _check_run(n_steps, save_every, dt):
-    if not isinstance(n_steps, int) or n_steps < 1:
+#: Largest number of time steps of one run: the step counter and ``diverged_step`` are int32 in float32
+#: runs, and 2³¹ RK4 steps take hours to days; chain runs (``final_eta`` → ``eta0``) for longer records.
+MAX_STEPS = 2**31 - 1
+
+#: Default share of the available memory a run's saved record may take (:func:`check_record_size`).
+RECORD_MEMORY_FRACTION = 0.5
+
+#: What :func:`simulate` does when Δt is outside RK4's stability region of the linearised system.
+STABILITY_POLICIES = ("error", "warn", "off")
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def _check_run(n_steps, save_every, dt, dtype=None):
+    """Validate the run length, decimation and step (ValueError naming the argument and value)."""
+    if not _is_int(n_steps) or n_steps < 1:
         raise ValueError(f"n_steps must be a positive int, got {n_steps!r}")
-    if not isinstance(save_every, int) or save_every < 1 or n_steps % save_every:
-        raise ValueError(f"save_every must be a positive int dividing n_steps={n_steps}, got {save_every!r}")
-    if not (float(dt) > 0):
-        raise ValueError(f"dt must be > 0, got {dt!r}")
+    if n_steps > MAX_STEPS:
+        raise ValueError(f"n_steps = {n_steps:.3g} exceeds the limit of {MAX_STEPS} steps per run (int32 step "
+                         "counter; hours to days of RK4 steps): raise dt or chain runs (final_eta -> eta0)")
+    if not _is_int(save_every) or save_every < 1:
+        raise ValueError(f"save_every must be a positive int, got {save_every!r}")
+    if n_steps % save_every:
+        lo, hi = n_steps - n_steps % save_every, n_steps - n_steps % save_every + save_every
+        alt = f"n_steps = {lo} or {hi}" if lo else f"n_steps = {hi}"
+        raise ValueError(f"save_every = {save_every} does not divide n_steps = {n_steps} (the run is never silently "
+                         f"lengthened or shortened): use {alt}, or a divisor of {n_steps}")
+    try:
+        h = float(dt)
+    except (TypeError, ValueError):
+        raise ValueError(f"dt must be a real number of seconds, got {dt!r}") from None
+    if not math.isfinite(h) or not h > 0:
+        raise ValueError(f"dt must be finite and > 0 (s), got {dt!r}")
+    finfo = np.finfo(np.dtype(dtype) if dtype is not None else np.float64)
+    if h < float(finfo.tiny):
+        raise ValueError(f"dt = {h!r} s is below the smallest normal {finfo.dtype} number ({finfo.tiny}): "
+                         "the stage times t + dt/2 would not be resolved")
+    # t = k·Δt is held in the run's dtype: it must resolve the half step Δt/2 up to the end of the run
+    if n_steps * float(finfo.eps) >= 0.5:
+        raise ValueError(f"n_steps = {n_steps} is too many for {finfo.dtype} time: t = k*dt no longer resolves the "
+                         f"half step after {int(0.5 / float(finfo.eps))} steps; run in float64 or raise dt")
+
+
+def available_memory_bytes(device=None) -> int:
+    """Memory a run can still allocate, in bytes: the free memory of an accelerator (``bytes_limit −
+    bytes_in_use`` of ``device``, default the first JAX device) when JAX reports it, else the host's
+    available memory (``MemAvailable`` of /proc/meminfo, else ``os.sysconf`` available pages × page size)."""
+    dev = jax.devices()[0] if device is None else device
+    if dev.platform != "cpu":
+        try:
+            stats = dev.memory_stats() or {}
+            if "bytes_limit" in stats:
+                return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+        except Exception:  # noqa: BLE001 — backends without memory statistics
+            pass
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+        return 2**63 - 1
+
+
+def record_bytes(structure: AbstractStructure, n_steps: int, save_every: int = 1, batch: int = 1) -> int:
+    """Bytes of the saved record of a coupled run: n_steps/save_every samples × (1 + 2 n_modes + 6 n_nodes)
+    values (t, η, η̇, q, F) × the structure's itemsize × ``batch`` (members of a vmapped batch)."""
+    per_sample = 1 + 2 * structure.n_modes + 6 * structure.n_nodes
+    itemsize = np.dtype(structure.mode_shapes.dtype).itemsize
+    return (int(n_steps) // int(save_every)) * per_sample * itemsize * int(batch)
+
+
+def _gb(n) -> str:
+    return f"{n / 1e9:.3g} GB" if n >= 1e8 else f"{n / 1e6:.3g} MB"
+
+
+def check_record_size(n_bytes: int, max_record_bytes=None, *, what="the saved record", hint="") -> None:
+    """Refuse (ValueError saying how much) a record of ``n_bytes`` above ``max_record_bytes`` (default
+    :data:`RECORD_MEMORY_FRACTION` × :func:`available_memory_bytes`; ``math.inf`` disables the guard)."""
+    if max_record_bytes is None:
+        limit = RECORD_MEMORY_FRACTION * available_memory_bytes()
+        whose = f"{RECORD_MEMORY_FRACTION:.0%} of the available memory ({_gb(limit / RECORD_MEMORY_FRACTION)})"
+    else:
+        limit = float(max_record_bytes)
+        if not limit > 0:
+            raise ValueError(f"max_record_bytes must be > 0 (bytes; math.inf disables the guard), "
+                             f"got {max_record_bytes!r}")
+        whose = "max_record_bytes"
+    if n_bytes > limit:
+        raise ValueError(f"{what} would need {_gb(n_bytes)}, more than {whose} = {_gb(limit)}{hint}")
 
 
 def _check_checkpoint(checkpoint, save_every):
@@ -271,7 +401,153 @@ class CoupledStep(eqx.Module):
         return (x_next, new_status, div_step, k + 1, acc_next), (x[0], x[1], F)
 
 
-@eqx.filter_jit
+# ------------------------------------------------------------------------------------------------
+# Step-size check: numerical vs physical instability
+# ------------------------------------------------------------------------------------------------
+
+
+def _rk4_abs(z):
+    return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+
+
+def _rk4_ray_limit(direction: complex) -> float:
+    """Largest r such that |R(r·d)| ≤ 1 on [0, r] along the unit direction ``d`` (Re d ≤ 0) of RK4's
+    amplification factor R(z) = 1 + z + z²/2 + z³/6 + z⁴/24 (2.785… on the negative real axis, 2√2 on
+    the imaginary axis)."""
+    r = np.linspace(1e-6, 3.0, 3001)  # the region lies inside |z| < 3
+    out = np.nonzero(_rk4_abs(r * direction) > 1 + 1e-12)[0]
+    if out.size == 0:
+        return 3.0
+    lo, hi = r[max(out[0] - 1, 0)], r[out[0]]
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _rk4_abs(mid * direction) <= 1 + 1e-12 else (lo, mid)
+    return float(lo)
+
+
+@dataclasses.dataclass(frozen=True)
+class StepStability:
+    """RK4 step check of a coupled run (:func:`step_stability`).
+
+    Fields: ``dt`` (s); ``eigenvalues`` (1/s) of the coupled right-hand side linearised at the initial
+    state (structure, aerodynamic forces and internal aerodynamic states); ``max_abs_lambda_dt`` = max
+    |λ|Δt; ``dt_limit`` (s): the largest Δt keeping every physically stable eigenvalue (Re λ ≤ 0) inside
+    RK4's stability region (inf if none constrains it); ``numerically_stable``: Δt ≤ ``dt_limit``;
+    ``physically_stable``: no eigenvalue with Re λ > 0; ``growth_rate`` (1/s): max Re λ;
+    ``resolved``: max |λ|Δt ≥ max(100 ε, 2π/:data:`MAX_STEPS`) — a step changes the state, and one
+    period of the fastest mode fits in the steps of one run.
+    """
+
+    dt: float
+    eigenvalues: np.ndarray
+    max_abs_lambda_dt: float
+    dt_limit: float
+    numerically_stable: bool
+    physically_stable: bool
+    growth_rate: float
+    resolved: bool
+
+    @property
+    def divergence(self) -> str | None:
+        """What a divergence of this run would be: ``"numerical"`` (Δt beyond RK4's region),
+        ``"physical"`` (an unstable eigenvalue), or None (the linearised system and the step are stable;
+        a divergence would be nonlinear, amplitude-dependent)."""
+        if not self.numerically_stable:
+            return "numerical"
+        if not self.physically_stable:
+            return "physical"
+        return None
+
+    def suggested_dt(self) -> float:
+        """A step for the run: half of ``dt_limit`` (RK4 then damps a lightly damped mode by
+        ζ_num ≈ (ωΔt)⁵/144, a few per cent at ωΔt ≈ 1.4; use ωΔt ≲ 0.5 where σ must be accurate)."""
+        return 0.5 * self.dt_limit
+
+    def describe(self) -> str:
+        """One sentence for messages."""
+        lam = self.eigenvalues[np.argmax(np.abs(self.eigenvalues))] if self.eigenvalues.size else 0j
+        txt = (f"dt = {self.dt:g} s: max |lambda| dt = {self.max_abs_lambda_dt:.3g} (lambda = {lam:.4g} 1/s of the "
+               f"linearised system); RK4 is stable for dt <= {self.dt_limit:.4g} s")
+        if not self.physically_stable:
+            txt += f"; the linearised system is physically unstable (growth rate {self.growth_rate:.4g} 1/s)"
+        return txt
+
+
+def _jacobian(structure, model, wind, eta0, eta_dot0):
+    # the right-hand side does not depend on the step (dt = 1 here): one compilation serves every dt
+    stepper = CoupledStep(structure, model, wind, 1.0, (math.inf, math.inf))
+    x0, _, _, _, acc = stepper.init(eta0, eta_dot0)
+    rhs = stepper._parts()[4]
+    v0, unravel = ravel_pytree(x0)
+    f = lambda v: ravel_pytree(rhs(jnp.zeros((), v.dtype), unravel(v), acc)[0])[0]
+    return jax.jacfwd(f)(v0)
+
+
+_jacobian_jit = eqx.filter_jit(_jacobian)
+
+
+def step_stability(structure: AbstractStructure, model: AbstractForceModel, wind: AbstractWind, dt: float,
+                   eta0=None, eta_dot0=None) -> StepStability:
+    """Check the RK4 step ``dt`` (s) against the linearised coupled system at the initial state.
+
+    The Jacobian of exactly the right-hand side :func:`simulate` integrates (generalised coordinates,
+    velocities and every internal aerodynamic state; the model's forces at t = 0 in ``wind``) is taken
+    at (``eta0``, ``eta_dot0``) (default rest) and its eigenvalues λ compared with RK4's stability region
+    |R(λΔt)| ≤ 1, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24 (:func:`jaxaero.integrate.rk4_amplification`).
+    Concrete inputs only (a ValueError for traced ones).  Returns :class:`StepStability`.
+    """
+    if is_traced((structure, model, wind, eta0, eta_dot0)):
+        raise ValueError("step_stability needs concrete inputs (it is skipped inside jit/vmap/grad)")
+    n, dtype = structure.n_modes, structure.mode_shapes.dtype
+    eta0 = jnp.zeros(n, dtype) if eta0 is None else jnp.asarray(eta0, dtype)
+    eta_dot0 = jnp.zeros(n, dtype) if eta_dot0 is None else jnp.asarray(eta_dot0, dtype)
+    J = np.asarray(_jacobian_jit(structure, model, wind, eta0, eta_dot0), dtype=float)
+    h = float(dt)
+    if not np.all(np.isfinite(J)):
+        lam = np.full(J.shape[0], np.nan + 0j)
+        return StepStability(h, lam, math.nan, math.nan, True, True, math.nan, True)
+    lam = np.linalg.eigvals(J).astype(complex)
+    mag = np.abs(lam)
+    scale = float(mag.max()) if mag.size else 0.0
+    tol = 1e-9 * scale
+    stable_modes = (lam.real <= tol) & (mag > 1e-12 * max(scale, 1e-300))
+    limits = [_rk4_ray_limit(complex(min(l.real, 0.0), l.imag) / abs(l)) / abs(l) for l in lam[stable_modes]]
+    dt_limit = min(limits) if limits else math.inf
+    eps = float(np.finfo(np.dtype(dtype)).eps)
+    return StepStability(
+        dt=h, eigenvalues=lam, max_abs_lambda_dt=scale * h, dt_limit=float(dt_limit),
+        numerically_stable=bool(h <= dt_limit), physically_stable=bool(not np.any(lam.real > tol)),
+        growth_rate=float(lam.real.max()) if lam.size else 0.0,
+        resolved=bool(scale == 0.0 or scale * h >= max(100 * eps, 2 * math.pi / MAX_STEPS)),
+    )
+
+
+def check_step_stability(structure, model, wind, dt, eta0=None, eta_dot0=None, policy: str = "error"):
+    """:func:`step_stability` with a policy: ``"error"`` raises ValueError when the step is outside RK4's
+    stability region of a physically stable system (the run would diverge numerically) or too small to
+    change the state; ``"warn"`` issues a ``RuntimeWarning`` instead; ``"off"`` does nothing (returns
+    None).  Returns the :class:`StepStability` (None when skipped, also for traced inputs)."""
+    if policy not in STABILITY_POLICIES:
+        raise ValueError(f"stability must be one of {', '.join(map(repr, STABILITY_POLICIES))}, got {policy!r}")
+    if policy == "off" or is_traced((structure, model, wind, eta0, eta_dot0)):
+        return None
+    rep = step_stability(structure, model, wind, dt, eta0, eta_dot0)
+    msg = None
+    if not rep.numerically_stable:
+        what = ("a run would diverge numerically (RK4 instability), not physically" if rep.physically_stable else
+                "its physically stable modes would also diverge numerically (RK4 instability)")
+        msg = f"{rep.describe()}: {what}; use dt <= {rep.dt_limit:.4g} s (e.g. dt = {rep.suggested_dt():.3g} s)"
+    elif not rep.resolved:
+        msg = (f"dt = {rep.dt:g} s is absurdly small: max |lambda| dt = {rep.max_abs_lambda_dt:.3g}, so one period of "
+               f"the fastest mode would take more than the {MAX_STEPS} steps of a run (or a step would not change "
+               f"the state); use dt ~ {rep.suggested_dt() / 10:.3g} s")
+    if msg is not None:
+        if policy == "error":
+            raise ValueError(msg + " (or stability='warn'/'off')")
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+    return rep
+
+
 def simulate(
     structure: AbstractStructure,
     model: AbstractForceModel,
@@ -286,6 +562,9 @@ def simulate(
     unroll: int = 1,
     checkpoint: int | None = None,
     throw: bool = False,
+    stability: str = "error",
+    max_record_bytes: float | None = None,
+    batch: int = 1,
 ) -> SimulationResult:
     """Coupled aeroelastic run of ``structure`` under ``model`` forces in ``wind``.
 
@@ -293,11 +572,12 @@ def simulate(
         structure: modal structure (section or span model).
         model: any force model following the protocol (``jaxaero.forces.base``).
         wind: wind input; fields of its samples broadcast to the structure's nodes.
-        dt: fixed time step (s); RK4 damps a mode of circular frequency ω by ζ_num ≈ (ωΔt)⁵/144, which
-            biases the response σ of a lightly damped mode by ≈ −ζ_num/(2ζ_total) (README, limits).
-            n_steps: number of steps (static).
+        dt: fixed time step (s; finite, > 0); RK4 damps a mode of circular frequency ω by
+            ζ_num ≈ (ωΔt)⁵/144, which biases the response σ of a lightly damped mode by
+            ≈ −ζ_num/(2ζ_total) (README, limits).
+        n_steps: number of steps (static; ≤ :data:`MAX_STEPS`).
         eta0, eta_dot0: initial generalised displacements/velocities (default zero).
-        save_every: keep every ``save_every``-th sample (static).
+        save_every: keep every ``save_every``-th sample (static; must divide ``n_steps``).
         divergence_limit: (translation [m], rotation [rad]) beyond which a section displacement is
             declared diverged.
         unroll: time steps per iteration of the compiled loop (static).  On CPU, 2–4 runs a long record
@@ -310,31 +590,69 @@ def simulate(
         throw: if True, a non-successful status raises (``equinox.error_if``; an
             ``EquinoxRuntimeError`` naming the failure); default False returns it in the result (so a
             vmapped batch reports per-sample status).
+        stability: ``"error"`` (default), ``"warn"`` or ``"off"``: what happens when ``dt`` lies outside
+            RK4's stability region of the system linearised at the initial state (the run would
+            diverge numerically; :func:`check_step_stability`).  Concrete inputs only (skipped inside a
+            user's ``jit``/``vmap``/``grad``).
+        max_record_bytes: largest saved record allowed (bytes; default half of the available memory,
+            ``math.inf`` disables the guard, :func:`check_record_size`).
+        batch: members the caller will ``vmap`` this call over (only multiplies the record size of the
+            memory guard, which sees one member).
 
     Returns:
         :class:`SimulationResult`.  ``jax.vmap`` over any array input (e.g. ``SteadyWind(U)``) works.
     """
-    _check_run(n_steps, save_every, dt)
-    if not isinstance(unroll, int) or unroll < 1:
+    dtype = structure.mode_shapes.dtype
+    _check_run(n_steps, save_every, dt, dtype)
+    if not _is_int(unroll) or unroll < 1:
         raise ValueError(f"unroll must be a positive int, got {unroll!r}")
+    _check_checkpoint(checkpoint, save_every)
+    if not _is_int(batch) or batch < 1:
+        raise ValueError(f"batch must be a positive int, got {batch!r}")
+    check_record_size(record_bytes(structure, n_steps, save_every, batch), max_record_bytes,
+                      what=f"the saved record of {n_steps // save_every} samples"
+                           + (f" x {batch} members" if batch > 1 else ""),
+                      hint="; raise save_every, shorten the run, or use the streaming statistics of "
+                           "jaxaero.ensemble (streaming_statistics: memory independent of the record length)")
+    check_step_stability(structure, model, wind, dt, eta0, eta_dot0, stability)
+    return _simulate(structure, model, wind, dt=float(dt), n_steps=int(n_steps), eta0=eta0, eta_dot0=eta_dot0,
+                     save_every=int(save_every), divergence_limit=divergence_limit, unroll=int(unroll),
+                     checkpoint=checkpoint, throw=throw)
+
+
+@eqx.filter_jit
+def _simulate(structure, model, wind, *, dt, n_steps, eta0, eta_dot0, save_every, divergence_limit, unroll,
+              checkpoint, throw) -> SimulationResult:
+    """The compiled body of :func:`simulate` (inputs already validated)."""
     checkpoint = _check_checkpoint(checkpoint, save_every)
     wind.check_covers(n_steps * dt)
-    n_modes = structure.n_modes
+    n_modes, n_nodes = structure.n_modes, structure.n_nodes
     dtype = structure.mode_shapes.dtype
     eta0 = jnp.zeros(n_modes, dtype) if eta0 is None else jnp.asarray(eta0, dtype)
     eta_dot0 = jnp.zeros(n_modes, dtype) if eta_dot0 is None else jnp.asarray(eta_dot0, dtype)
     stepper = CoupledStep(structure, model, wind, float(dt), tuple(float(v) for v in divergence_limit))
-    carry0 = stepper.init(eta0, eta_dot0)
-    (xf, status, div_step, _, _), (eta, eta_dot, F) = _nested_scan(
-        lambda c, _: stepper.step(c), carry0, n_steps, save_every, unroll, checkpoint
+
+    def step(c, _):
+        # the recorded forces are frozen like the state: once the run failed (or where they are not
+        # finite) the sample repeats the last finite forces of a successful step
+        inner, F_last = c
+        ok_before = inner[1] == RESULTS.successful
+        inner, (eta, eta_dot, F) = stepper.step(inner)
+        F = jnp.where(ok_before & jnp.all(jnp.isfinite(F)), F, F_last)
+        return (inner, F), (eta, eta_dot, F)
+
+    carry0 = (stepper.init(eta0, eta_dot0), jnp.zeros((n_nodes, 3), dtype))
+    ((xf, status, div_step, _, _), _), (eta, eta_dot, F) = _nested_scan(
+        step, carry0, n_steps, save_every, unroll, checkpoint
     )
-    t = (jnp.arange(n_steps // save_every) * (save_every * dt)).astype(dtype)
+    n_save = n_steps // save_every
+    t = (jnp.arange(n_save) * (save_every * dt)).astype(dtype)
     q = jnp.einsum("nkm,sm->snk", structure.mode_shapes, eta)
+    n_valid = jnp.where(div_step < 0, n_save, div_step // save_every + 1)
     status = maybe_throw(status, throw, "simulate")
-    return SimulationResult(t, eta, eta_dot, q, F, status, div_step, xf[0], xf[1], xf[2])
+    return SimulationResult(t, eta, eta_dot, q, F, status, div_step, xf[0], xf[1], xf[2], n_valid)
 
 
-@eqx.filter_jit
 def simulate_forced(
     model: AbstractForceModel,
     motion,
@@ -345,14 +663,25 @@ def simulate_forced(
     save_every: int = 1,
     checkpoint: int | None = None,
     throw: bool = False,
+    max_record_bytes: float | None = None,
 ) -> ForcedMotionResult:
     """Forced-motion run: prescribed section motion ``motion.evaluate(t) -> Kinematics`` (3,) and
     ``wind`` → forces (D, L, M) per unit length, internal aerodynamic states integrated by RK4
     (:func:`jaxaero.integrate.rk4_step`), the model's ``update`` once per step.  ``throw=True`` raises on
     a non-successful status (out of the model's domain, non-finite) instead of returning it.
     ``checkpoint`` (time steps per ``jax.checkpoint``-ed chunk, a multiple of ``save_every``): gradient
-    memory ∝ n/c + c instead of ∝ n, same numbers (as in :func:`simulate`)."""
+    memory ∝ n/c + c instead of ∝ n, same numbers (as in :func:`simulate`).  ``dt``, ``n_steps`` and
+    ``save_every`` are validated and the record (10 values per saved sample) is guarded as in
+    :func:`simulate` (``max_record_bytes``)."""
     _check_run(n_steps, save_every, dt)
+    check_record_size((n_steps // save_every) * 10 * 8, max_record_bytes,
+                      what=f"the saved record of {n_steps // save_every} samples", hint="; raise save_every")
+    return _simulate_forced(model, motion, wind, dt=float(dt), n_steps=int(n_steps), save_every=int(save_every),
+                            checkpoint=checkpoint, throw=throw)
+
+
+@eqx.filter_jit
+def _simulate_forced(model, motion, wind, *, dt, n_steps, save_every, checkpoint, throw) -> ForcedMotionResult:
     checkpoint = _check_checkpoint(checkpoint, save_every)
     wind.check_covers(n_steps * dt)
     t0 = jnp.asarray(0.0)

@@ -22,13 +22,22 @@ case masses are per unit length and forces per unit length integrate to themselv
 from __future__ import annotations
 
 import abc
+import warnings
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._validate import check_damping_ratio, check_finite, check_positive, check_shape, is_concrete
+from ._validate import (
+    check_damping_ratio,
+    check_finite,
+    check_positive,
+    check_shape,
+    concrete_or_none,
+    fmt_value,
+    is_concrete,
+)
 
 
 def trapezoid_weights(x) -> np.ndarray:
@@ -86,6 +95,14 @@ class AbstractStructure(eqx.Module):
         w2 = jnp.linalg.eigvals(jnp.linalg.solve(m, k))
         return jnp.sort(jnp.sqrt(jnp.real(w2))) / (2 * jnp.pi)
 
+    def still_air_unstable(self, tolerance: float = 1e-9):
+        """Whether the structure alone (still air, U = 0) has a growing free vibration: an eigenvalue λ of
+        :meth:`state_matrix` with Re λ > ``tolerance``·max|λ| (Bool array; works on traced fields, e.g. a
+        damping matrix that is not positive semi-definite inside ``vmap``).  A passive structure never
+        has one; the flutter analyses report ``RESULTS.unstable_at_u_min`` instead of a flutter speed."""
+        w = jnp.linalg.eigvals(self.state_matrix())
+        return jnp.any(jnp.real(w) > tolerance * jnp.max(jnp.abs(w)))
+
     def state_matrix(
         self,
         aero_stiffness: Float[ArrayLike, "modes modes"] | None = None,
@@ -118,6 +135,15 @@ def _check_modes(where, mode_shapes, weights, n_modes):
     check_shape("weights", weights, (n_nodes,), where)
     check_finite("mode_shapes", mode_shapes, where)
     check_positive("weights", weights, where)
+    shapes = concrete_or_none(mode_shapes)
+    if shapes is not None and shapes.size:
+        zero = ~np.any(shapes != 0, axis=(0, 1))
+        if zero.any():
+            j = int(np.flatnonzero(zero)[0])
+            raise ValueError(
+                f"{where}mode_shapes[:, :, {j}] is zero at every node: mode {j} has no motion (y, z, θ), so no "
+                "force can excite it and no displacement shows it; remove the mode or give its shape"
+            )
 
 
 class ModalStructure(AbstractStructure):
@@ -173,13 +199,21 @@ class ModalStructure(AbstractStructure):
     def damping_matrix(self):
         return jnp.diag(2 * self.damping_ratio * self.modal_mass * self.omega)
 
+    def still_air_unstable(self, tolerance: float = 1e-9):
+        """Uncoupled modes grow in still air exactly when a damping ratio is negative (exact; traced-safe)."""
+        del tolerance
+        return jnp.any(self.damping_ratio < 0)
+
 
 class MatrixStructure(AbstractStructure):
     """Full generalised matrices M, C, K (n_modes, n_modes) with mode shapes at nodes.
 
     Use it for coupled sections (mass-centre offset, see :func:`typical_section`) or matrices exported
     from a finite-element model.  M must be symmetric positive definite, K symmetric positive
-    semi-definite.
+    semi-definite and C positive semi-definite (its symmetric part); concrete matrices that are not raise
+    ``ValueError`` naming the matrix and its smallest eigenvalue (traced ones, inside ``vmap``/``grad``,
+    are reported by the flutter analyses as ``RESULTS.unstable_at_u_min`` when they make the still-air
+    structure unstable).
     """
 
     mass: Float[Array, "modes modes"]
@@ -205,20 +239,29 @@ class MatrixStructure(AbstractStructure):
         check_shape("stiffness", self.stiffness, (n, n), where)
         for name in ("mass", "damping", "stiffness"):
             check_finite(name, getattr(self, name), where)
-        _check_modes(where, self.mode_shapes, self.weights, n)
         if is_concrete((self.mass, self.stiffness)):
             m = np.asarray(self.mass)
             if not np.allclose(m, m.T, rtol=1e-10, atol=0):
                 raise ValueError(f"{where}mass must be symmetric")
             ev = np.linalg.eigvalsh(0.5 * (m + m.T))
             if ev.min() <= 0:
-                raise ValueError(f"{where}mass must be positive definite; smallest eigenvalue {ev.min()!r}")
+                raise ValueError(f"{where}mass must be positive definite; smallest eigenvalue {fmt_value(ev.min())}")
             k = np.asarray(self.stiffness)
             evk = np.linalg.eigvalsh(0.5 * (k + k.T))
             if evk.min() < -1e-12 * max(1.0, abs(evk).max()):
                 raise ValueError(
-                    f"{where}stiffness must be positive semi-definite; smallest eigenvalue {evk.min()!r}"
+                    f"{where}stiffness must be positive semi-definite; smallest eigenvalue {fmt_value(evk.min())}"
                 )
+        if is_concrete(self.damping):
+            c = np.asarray(self.damping)
+            evc = np.linalg.eigvalsh(0.5 * (c + c.T))
+            if evc.min() < -1e-12 * max(1.0, abs(evc).max()):
+                raise ValueError(
+                    f"{where}damping must be positive semi-definite (a passive structure dissipates energy in "
+                    f"every motion; a negative eigenvalue feeds energy into one); smallest eigenvalue of its "
+                    f"symmetric part {fmt_value(evc.min())}"
+                )
+        _check_modes(where, self.mode_shapes, self.weights, n)
 
     def mass_matrix(self):
         return self.mass
@@ -228,6 +271,40 @@ class MatrixStructure(AbstractStructure):
 
     def stiffness_matrix(self):
         return self.stiffness
+
+
+#: A record for response statistics (σ, spectra) should span at least this many periods of the lowest
+#: natural mode (the full-scale convention is a 10-min record, hundreds of periods of a deck mode).
+MIN_RECORD_PERIODS = 10.0
+
+
+def check_record_length(structure: AbstractStructure, duration, where: str = "") -> float:
+    """Physical sanity of a record used for buffeting statistics: ``duration`` (s, after any discarded
+    transient) against the longest natural period T₁ = 1/f₁ of ``structure`` (concrete only).
+
+    * shorter than one period: ``ValueError`` (the record does not contain one oscillation of the lowest
+      mode, so its σ and spectrum describe the start-up, not the response);
+    * shorter than :data:`MIN_RECORD_PERIODS` periods: ``UserWarning`` (σ biased low, spectrum without
+      the lowest mode's peak resolved).
+
+    Returns the number of periods covered.
+    """
+    f = concrete_or_none(structure.natural_frequencies_hz())
+    T = concrete_or_none(duration)
+    if f is None or T is None or not np.all(np.isfinite(f)) or f.size == 0 or float(np.min(f)) <= 0:
+        return float("nan")
+    if not (np.isfinite(T) and T > 0):  # a non-positive or non-finite duration is the callers' own check
+        return float("nan")
+    T1 = 1.0 / float(np.min(f))
+    n = float(T) / T1
+    msg = (f"{where}a record of {float(T):.4g} s covers {n:.3g} period(s) of the lowest mode (f = {1 / T1:.4g} Hz, "
+           f"period {T1:.4g} s); buffeting statistics need at least {MIN_RECORD_PERIODS:g} periods "
+           f"(≥ {MIN_RECORD_PERIODS * T1:.4g} s; the full-scale convention is 600 s)")
+    if n < 1.0:
+        raise ValueError(msg)
+    if n < MIN_RECORD_PERIODS:
+        warnings.warn(msg, UserWarning, stacklevel=3)
+    return n
 
 
 def section_model(

@@ -24,6 +24,10 @@ import os
 import jax
 
 jax.config.update("jax_enable_x64", True)
+# the CLI turns on JAX's persistent compilation cache for its process; the tests call the CLI in-process,
+# where that would change the compilation of every later test in the worker: off here (its own test runs
+# the command in subprocesses with a temporary cache directory, tests/test_cli_cache.py)
+os.environ.setdefault("JAXAERO_NO_CACHE", "1")
 
 _STRICT_CHECKS = ("rank", "dtype", "jaxtyping")
 _DEFAULT_CHECKS = ("rank", "jaxtyping")  # dtype: see the module docstring

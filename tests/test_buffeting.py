@@ -15,16 +15,18 @@ import pytest
 import scipy.integrate
 import scipy.special
 
+from jaxaero._results import RESULTS
 from jaxaero.aero.derivatives import FlatPlateDerivatives
 from jaxaero.aero.static import LinearStaticCoefficients
 from jaxaero.buffeting import (
     BuffetingAerodynamics,
     DavenportAdmittance,
+    DavenportAmplitudeAdmittance,
     FlutterDerivativeSelfExcited,
     LinearisedSelfExcited,
     NoSelfExcited,
-    SearsAdmittance,
-    UnitAdmittance,
+    admittance_from_name,
+    aeroelastic_growth_rate,
     buffeting_response,
     davenport_peak_factor,
 )
@@ -62,13 +64,14 @@ def _davenport_sq(fh):
 
 
 @pytest.mark.parametrize(
-    "kind,adm", [("LST-unit", "unit"), ("LQS-unit", "unit"), ("LQS-davenport", "davenport"), ("LQS-sears", "sears")]
+    "kind,adm", [("LST-unit", "unit"), ("LQS-unit", "unit"), ("LQS-davenport", "davenport"), ("LQS-sears", "sears"),
+                 ("LQS-davenport-amplitude", "davenport-amplitude"), ("LQS-iabse", "iabse")]
 )
 def test_sdof_vertical_variance_matches_quadrature(kind, adm):
     # closed form: L = ½ρUB[2C_L u + (C_L′ + C_D)(w − ż)] (K17 eq. 6); σ_z² = ∫ |H|²(|χ|² b_u² S_u + |χ|² b_w² S_w) df
     st = section_model(MASS, 1.0, [FZ], ZETA, dofs="z")
     model = (LinearSteady if kind.startswith("LST") else LinearQuasiSteady)(_coeffs(), B, rho=RHO)
-    admittance = {"unit": UnitAdmittance(), "davenport": DavenportAdmittance(), "sears": SearsAdmittance()}[adm]
+    admittance = admittance_from_name(adm)
     res = buffeting_response(st, BuffetingAerodynamics(model, B, admittance), U, SPEC, f_max=F_MAX, f_min=F_MIN)
     k_s = MASS * (2 * math.pi * FZ) ** 2
     c = 2 * ZETA * MASS * 2 * math.pi * FZ + (0.5 * RHO * U * B * (CL_SLOPE + CD) if kind.startswith("LQS") else 0)
@@ -77,7 +80,10 @@ def test_sdof_vertical_variance_matches_quadrature(kind, adm):
     def integrand(f):
         w = 2 * math.pi * f
         h2 = 1 / ((k_s - MASS * w**2) ** 2 + (c * w) ** 2)
-        chi2 = {"unit": 1.0, "davenport": _davenport_sq(f * B / U) if f > 0 else 1.0,
+        # the two readings of Davenport's D: |χ|² = D ("davenport"), or χ = D so |χ|² = D² ("davenport-amplitude",
+        # alias "iabse", the IABSE TG3.1 benchmark's)
+        D = _davenport_sq(f * B / U) if f > 0 else 1.0
+        chi2 = {"unit": 1.0, "davenport": D, "davenport-amplitude": D**2, "iabse": D**2,
                 "sears": _sears_sq(math.pi * f * B / U)}[adm]
         return h2 * chi2 * (bu**2 * _vk_numpy(f, 0) + bw**2 * _vk_numpy(f, 2))
 
@@ -187,3 +193,51 @@ def test_buffeting_bad_input():
         buffeting_response(span, aero, U, SPEC, DavenportCoherence(8.0), node_coordinates=[0.0, 50.0, 20.0])
     with pytest.raises(ValueError, match="B must be > 0"):
         BuffetingAerodynamics(LinearSteady(_coeffs(), B, rho=RHO), -1.0)
+
+
+def test_davenport_readings_by_name():
+    # the two readings of D(f̂) = 2(7f̂ − 1 + e^{−7f̂})/(7f̂)² written out by hand: χ = sqrt(D) and χ = D
+    f, Uu, Bb = np.array([0.01, 0.1, 0.5]), 30.0, 31.0
+    D = np.array([_davenport_sq(v * Bb / Uu) for v in f])
+    pw = np.asarray(DavenportAdmittance()(f, Uu, Bb))
+    amp = np.asarray(DavenportAmplitudeAdmittance()(f, Uu, Bb))
+    np.testing.assert_allclose(pw[:, 1, 2].real, np.sqrt(D), rtol=1e-12)
+    np.testing.assert_allclose(amp[:, 1, 2].real, D, rtol=1e-12)
+    assert isinstance(admittance_from_name("iabse"), DavenportAmplitudeAdmittance)
+    assert isinstance(admittance_from_name("davenport"), DavenportAdmittance)
+    assert not isinstance(admittance_from_name("davenport"), DavenportAmplitudeAdmittance)
+    assert admittance_from_name("sears").forces == "LM" and admittance_from_name("davenport", "LM").forces == "LM"
+    with pytest.raises(ValueError, match="admittance 'davenprt': unknown; valid: 'unit'"):
+        admittance_from_name("davenprt")
+
+
+def _iabse_section():
+    # REFERENCE_CASES.md step 1.1a: B = 31 m, m = 22 740 kg/m, I = 2.47e6 kg m²/m, 0.100/0.278 Hz, ζ = 0.3 %,
+    # Theodorsen FDs; reported flutter speed 77.45 m/s
+    st = section_model(22740.0, 2.47e6, [0.100, 0.278], 0.003, dofs="zt")
+    lst = LinearSteady(LinearStaticCoefficients.flat_plate(), B, rho=RHO)
+    aero = BuffetingAerodynamics(lst, B, DavenportAmplitudeAdmittance(),
+                                 FlutterDerivativeSelfExcited(FlatPlateDerivatives(), B, RHO))
+    return st, aero
+
+
+def test_buffeting_above_flutter_is_unstable_not_a_number():
+    # issue 15.2: below the benchmark's U_cr = 77.45 m/s a finite σ, above it status unstable and σ NaN
+    # (the formal integral is finite on any grid); vmapped over U, each speed gets its own status
+    st, aero = _iabse_section()
+    spec_w = VonKarmanSpectrum((0.0, 0.0, 0.05), (1.0, 1.0, 20.0))
+    below = buffeting_response(st, aero, 75.0, spec_w, f_max=1.5)
+    above = buffeting_response(st, aero, 80.0, spec_w, f_max=1.5)
+    assert below.status == RESULTS.successful and np.isfinite(np.asarray(below.node_std)).all()
+    assert float(below.growth_rate) < 0 < float(above.growth_rate)
+    assert above.status == RESULTS.unstable and np.isnan(np.asarray(above.node_std)).all()
+    assert np.isnan(np.asarray(above.modal_std)).all()
+    g = jax.vmap(lambda u: aeroelastic_growth_rate(st, aero, u))(jnp.array([75.0, 80.0]))
+    np.testing.assert_allclose(np.asarray(g), [float(below.growth_rate), float(above.growth_rate)], rtol=1e-9)
+    # state-space route (LQS, memoryless tangent): its eigenvalues are those of the flutter package's system
+    lqs = LinearQuasiSteady(_coeffs(), B, rho=RHO)
+    aero_q = BuffetingAerodynamics(lqs, B)
+    from jaxaero.flutter import LinearModelSystem
+
+    lam = np.linalg.eigvals(np.asarray(LinearModelSystem(st, lqs).state_matrix(30.0)))
+    assert float(aeroelastic_growth_rate(st, aero_q, 30.0)) == pytest.approx(lam.real.max(), rel=1e-12)

@@ -85,7 +85,9 @@ def test_sum_of_forces_is_the_sum():
 def test_cli_runs_the_frequency_models(capsys):
     assert main(["simulate", "tacoma-mataich2025", "--model", "CMBM", "--duration", "20", "--json"]) == 0
     assert json.loads(capsys.readouterr().out.splitlines()[-1])["model"] == "CMBM"
-    assert main(["buffet", "tacoma-mataich2025", "--model", "MQS", "--speeds", "8", "12", "--json"]) == 0
+    # the case has no [turbulence]/[aero.admittance]: the wind and the admittance are given as flags
+    assert main(["buffet", "tacoma-mataich2025", "--model", "MQS", "--speeds", "8", "12", "--intensity", "0.12", "0.09",
+                 "0.06", "--length-scale", "140", "50", "56", "--admittance", "unit", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert [r["U"] for r in out["results"]] == [8.0, 12.0]
     assert all(np.isfinite(r["fd_std"]).all() for r in out["results"])

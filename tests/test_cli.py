@@ -153,3 +153,142 @@ def test_state_space_sensitivities_include_chord_and_density(capsys):
     g = eqx.filter_grad(lambda s: fl.flutter_speed(s, 150.0, n_sweep=40).U_cr)(system)
     np.testing.assert_allclose(sens["B"], float(g.model.B), rtol=1e-8)
     np.testing.assert_allclose(sens["rho"], float(g.model.rho), rtol=1e-8)
+
+
+# ------------------------------------------------------------------------------------------------
+# Issue #15: clean exits for bad flags and files, checks before the run, divergence reporting
+# ------------------------------------------------------------------------------------------------
+
+# A 3-DOF section with QS torsional negative damping (C_M' m_M > 0): diverges within ~20 s at 15 m/s
+DIVERGING = """[case]
+source = "test: the diverging LQS run of tests/test_simulate.py"
+[deck]
+B = 1.0
+rho = 1.22
+[structure]
+kind = "section"
+dofs = "yzt"
+mass = [68.0, 68.0]
+inertia = 8.3
+frequency_hz = [0.74, 1.09, 0.99]
+damping_ratio = [0.0023, 0.0094, 0.0030]
+[aero.static]
+kind = "polynomial"
+CD = [0.9, 0.0, 2.0]
+CL = [0.1, 4.0, -20.0]
+CM = [0.03, 1.0, -5.0]
+[model]
+name = "LQS"
+aero_centre = [0.0, 0.25, 2.0]
+[wind]
+U = 15.0
+[simulation]
+dt = 0.01
+duration = 40.0
+initial_eta = [0.0, 0.0, 0.01]
+"""
+
+
+@pytest.fixture
+def no_run(monkeypatch):
+    """Fail if the compiled driver is reached: these flags must be refused before any run."""
+    import jaxaero.simulate as sim
+
+    def refuse(*a, **k):
+        raise AssertionError("the run started although the input should have been refused first")
+
+    monkeypatch.setattr(sim, "_simulate", refuse)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["simulate", "iabse-1.1a", "--dt", "nan"], "--dt nan: must be finite and > 0"),
+    (["simulate", "iabse-1.1a", "--dt", "0"], "--dt 0.0: must be finite and > 0"),
+    (["simulate", "iabse-1.1a", "--duration", "0"], "--duration 0.0: must be finite and > 0"),
+    (["simulate", "iabse-1.1a", "--duration", "inf"], "--duration inf: must be finite"),
+    (["simulate", "iabse-1.1a", "--U", "-3"], "--U -3.0: must be finite and >= 0"),
+    (["simulate", "iabse-1.1a", "--save-every", "0"], "--save-every 0: must be an integer >= 1"),
+    (["simulate", "iabse-1.1a", "--save-every", "100000"], "--save-every 100000: longer than the whole run"),
+    (["simulate", "iabse-1.1a", "--node", "3"], "--node 3: the structure has nodes 0 … 0"),
+    (["simulate", "iabse-1.1a", "--dt", "1e-300"], "= 3e+302 steps, more than the 2147483647 steps"),
+    # 300 s / 0.05 s = 6000 samples x (t, 2 eta, 2 eta_dot, 3 q, 3 F) x 8 bytes = 0.528 MB
+    (["simulate", "iabse-1.1a", "--max-record-mb", "0.01"], "would need 0.528 MB, more than max_record_bytes = 0.01"),
+    (["simulate", "iabse-1.1a", "--out", "/no/such/folder/x.csv"], "--out '/no/such/folder/x.csv': folder"),
+    (["simulate", "iabse-1.1a", "--plot", "x.nosuchformat"], "unknown figure format 'nosuchformat'"),
+    (["simulate", "iabse-1.1a", "--dt", "2"], "diverge numerically (RK4 instability), not physically; use dt <= 1.66"),
+    (["buffet", "iabse-1.1a", "--dt", "0", "--speeds", "20"], "--dt 0.0: must be finite and > 0"),
+    (["buffet", "iabse-1.1a", "--dt", "nan", "--speeds", "20"], "--dt nan: must be finite and > 0"),
+    (["buffet", "iabse-1.1a", "--transient", "-1", "--speeds", "20"], "--transient -1.0: must be finite and >= 0"),
+    (["buffet", "iabse-1.1a", "--duration", "0", "--speeds", "20"], "--duration 0.0: must be finite and > 0"),
+])
+def test_bad_flags_exit_2_naming_the_flag_before_any_run(argv, needle, capsys, no_run):
+    # each was a raw numpy/XLA error, a ZeroDivisionError, a huge allocation or an error after the run
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err, err
+    assert "Traceback" not in err
+
+
+def test_save_every_not_dividing_the_run_shortens_it_and_says_so(capsys):
+    # 1 s at 0.05 s = 20 steps; --save-every 3 runs 18 steps (was: silently raised to 21)
+    assert main(["simulate", "iabse-1.1a", "--duration", "1", "--save-every", "3", "--json"]) == 0
+    cap = capsys.readouterr()
+    res = json.loads(cap.out)
+    assert res["n_steps"] == 18 and res["n_saved"] == 6 and res["duration"] == pytest.approx(0.9)
+    assert "running 18 steps (0.9 s instead of 1 s)" in cap.err and res["notes"]
+
+
+@pytest.mark.parametrize("content, needle", [
+    ("utf16", "not a UTF-8 text file"),
+    ("binary", "not a UTF-8 text file"),
+    ("typo", "[structure] frequncy_hz = [0.1, 0.278]: unknown key (did you mean 'frequency_hz'?)"),
+])
+def test_unreadable_or_misspelt_case_files_exit_2_naming_the_file(tmp_path, capsys, content, needle):
+    src = (pathlib.Path(__file__).parents[1] / "jaxaero" / "cases" / "iabse-1.1a.toml").read_text(encoding="utf-8")
+    path = tmp_path / "deck.toml"
+    if content == "utf16":
+        path.write_bytes(src.encode("utf-16"))
+    elif content == "binary":
+        path.write_bytes(bytes(range(256)) * 4)
+    else:
+        path.write_text(src.replace("frequency_hz", "frequncy_hz"), encoding="utf-8")
+    assert main(["simulate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "deck.toml" in err and needle in err and "Traceback" not in err
+
+
+def test_diverged_run_reports_step_kind_and_statistics_before_the_divergence(tmp_path, capsys):
+    case = tmp_path / "diverging.toml"
+    case.write_text(DIVERGING)
+    out = tmp_path / "run.csv"
+    assert main(["simulate", str(case), "--json", "--out", str(out)]) == 1
+    cap = capsys.readouterr()
+    res = json.loads(cap.out)
+    assert res["status"] == "diverged" and res["divergence"] == "physical"
+    assert "physical: the linearised system is unstable" in cap.err
+    k, nv = res["diverged_step"], res["n_valid"]
+    assert 0 < k < 4000 and nv == k + 1 and res["diverged_time"] == pytest.approx(k * 0.01)
+    assert res["stability"]["physically_stable"] is False and res["stability"]["growth_rate"] > 0
+    cols = read_result_csv(out)
+    assert cols["t"].size == 4000
+    # the statistics exclude the frozen tail: recomputed from the CSV rows before the divergence
+    for q in ("y", "z", "theta"):
+        assert res["rms"][q] == pytest.approx(np.sqrt(np.mean(cols[q][:nv] ** 2)), rel=1e-12, abs=1e-300)
+        assert res["max"][q] == pytest.approx(np.max(np.abs(cols[q][:nv])), rel=1e-12, abs=1e-300)
+    np.testing.assert_array_equal(cols["theta"][nv:], cols["theta"][nv - 1])
+    header = [line for line in out.read_text().splitlines() if line.startswith("#")]
+    assert any(f"diverged_step {k} (t = " in line for line in header)
+    # the human summary says the same
+    assert main(["simulate", str(case)]) == 1
+    text = capsys.readouterr().out
+    assert f"statistics over the {nv} samples before the divergence" in text and "physical" in text
+
+
+def test_numerical_divergence_is_named_as_such_when_forced(capsys):
+    # --dt 2 is beyond RK4's limit (1.66 s) for the stable IABSE section: refused by default (see above);
+    # with --stability warn the run diverges, and the output calls it numerical, not physical
+    rc = main(["simulate", "iabse-1.1a", "--dt", "2", "--stability", "warn", "--json"])
+    cap = capsys.readouterr()
+    res = json.loads(cap.out)
+    assert "warning: dt = 2 s" in cap.err and "diverge numerically" in cap.err
+    assert rc == 1 and res["status"] == "diverged" and res["divergence"] == "numerical"
+    assert res["stability"]["numerically_stable"] is False and res["stability"]["physically_stable"] is True

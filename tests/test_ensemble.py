@@ -75,6 +75,27 @@ def test_ensemble_rms_equals_frequency_domain_rms_section():
     assert res.status_counts()[0]["successful"] == 64
 
 
+def test_streamed_ensemble_rms_equals_frequency_domain_rms_section():
+    # acceptance for the in-scan generator (jaxaero.wind.streaming): the same linear case as above with the
+    # turbulence generated in blocks inside the scan (samples at dt/2, 80 s FIR filter whose realised
+    # spectrum is within 2.5 % of the target, tests/test_streaming_wind.py): ensemble σ = frequency-domain σ
+    # within 3.5 SE.  A Gaussian field's member σ² spread more than those of the spectral representation
+    # (exactly ergodic over its period), so the interval is wider for the same members: ≤ 10 % here (measured
+    # 4 % for y, z and 8.5 % for the narrow-band torsion with 32 members × 400 s)
+    from jaxaero.wind.streaming import StreamingTurbulence
+
+    U, dt, T, disc = 40.0, 0.05, 400.0, 1024
+    gen = StreamingTurbulence(SPEC, COH, [0.0], dt=dt / 2, f_max=3.0, filter_seconds=80.0, components=("u", "w"))
+    res = run_ensemble(STRUCT, MODEL, gen, [U], 32, seed=11, dt=dt, n_steps=int(T / dt) + disc, discard_steps=disc,
+                       nperseg=1024, chunk_size=32, devices=None)
+    sigma, half = res.q_std(z=3.5)
+    fd = buffeting_response(STRUCT, BuffetingAerodynamics(MODEL, B), U, SPEC, f_max=gen.f_max, f_min=1e-3)
+    err = np.abs(sigma[0, 0] - np.asarray(fd.node_std)[0])
+    assert np.all(err <= half[0, 0]), (sigma, np.asarray(fd.node_std), half)
+    assert np.all(half[0, 0] / sigma[0, 0] < 0.10)
+    assert res.status_counts()[0]["successful"] == 32
+
+
 def test_gradient_of_ensemble_rms_matches_finite_differences_crn():
     # jax.grad of the ensemble-mean σ_θ² through the scan w.r.t. the torsional frequency vs central
     # differences with the same keys (common random numbers)

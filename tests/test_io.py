@@ -23,7 +23,7 @@ from jaxaero.structure import ModalStructure
 from jaxaero.wind import HarmonicWind, TimeSeriesWind
 
 DATA = pathlib.Path(__file__).parent / "data"
-EMBEDDED = ["diana2010-section", "diana2013-fullscale", "iabse-1.1a", "kavrakov2017-cantilever",
+EMBEDDED = ["diana2010-section", "diana2013-fullscale", "iabse-1.1a", "kavrakov2017-cantilever", "span-girder-demo",
             "tacoma-mataich2025"]
 
 
@@ -331,14 +331,25 @@ def test_csv_column_missing(tmp_path):
     _assert_names(msg, "static.csv", "deck.toml", "'CM'", "missing")
 
 
-def test_non_monotone_K_grid(tmp_path):
+def test_K_grid_in_any_order_is_sorted_and_duplicates_are_errors(tmp_path):
+    # issue #14 item 7: rows out of order are sorted on read (the same table as the sorted file);
+    # a repeated abscissa is an error naming the file and the value
     lines = (DATA / "example-fd.csv").read_text().splitlines()
     data = [i for i, line in enumerate(lines) if line and not line.startswith("#")]
     h, r1, r2 = data[0], data[1], data[2]
-    lines[r1], lines[r2] = lines[r2], lines[r1]  # K = 0.2 before 0.1
-    msg = _error(tmp_path, fd="\n".join(lines) + "\n")
-    _assert_names(msg, "fd.csv", "[aero.flutter_derivatives] file", "'x'", "strictly increasing", "0.1", "0.2")
     assert lines[h].startswith("x,P1*")
+    (tmp_path / "ref").mkdir()
+    (tmp_path / "swapped").mkdir()
+    ref = load_case(_write_case(tmp_path / "ref", fd="\n".join(lines) + "\n")).flutter_derivatives
+    swapped = list(lines)
+    swapped[r1], swapped[r2] = swapped[r2], swapped[r1]  # K = 0.2 before 0.1
+    got = load_case(_write_case(tmp_path / "swapped", fd="\n".join(swapped) + "\n")).flutter_derivatives
+    np.testing.assert_array_equal(np.asarray(got.K), np.asarray(ref.K))
+    np.testing.assert_array_equal(np.asarray(got.values), np.asarray(ref.values))
+    dup = list(lines)
+    dup.insert(r2 + 1, lines[r1])  # K = 0.1 twice
+    msg = _error(tmp_path, fd="\n".join(dup) + "\n")
+    _assert_names(msg, "fd.csv", "[aero.flutter_derivatives] file", "'x'", "0.1", "more than once")
 
 
 def test_unknown_csv_column_is_an_error(tmp_path):

@@ -31,7 +31,7 @@ CORE = frozenset({
     "jaxaero", "jaxaero.conventions", "jaxaero._results", "jaxaero._roots", "jaxaero._validate", "jaxaero._tables",
     "jaxaero.structure", "jaxaero.aero", "jaxaero.wind", "jaxaero.forces", "jaxaero.integrate",
     "jaxaero.simulate", "jaxaero.ensemble", "jaxaero.buffeting", "jaxaero.flutter", "jaxaero.experiments",
-    "jaxaero.motion", "jaxaero.loops", "jaxaero.kinematics",
+    "jaxaero.motion", "jaxaero.loops", "jaxaero.kinematics", "jaxaero.reliability", "jaxaero.design",
 })
 APP = frozenset({"jaxaero.io", "jaxaero.cli", "jaxaero.cases", "jaxaero.plotting"})
 IDENTIFICATION = "identification"

@@ -10,14 +10,23 @@ import pytest
 import scipy.optimize
 
 from identification.polynomials import (
+    COSTA2022_DEGREES,
+    SKEW_DATA_HULL,
+    SKEW_DOMAIN,
     BivariatePolynomial,
+    BoxBound,
     Constraint,
+    bernstein_enclosure,
+    bernstein_matrix,
     constraint_matrix,
     costa2022_constraints,
+    cross_validate_smoothness,
     design_matrix,
     fit_bivariate,
     fit_univariate,
     grid_inequalities,
+    smoothness_matrix,
+    surface_range,
 )
 from jaxaero.aero.skew import SKEW_COEFFICIENTS, PolynomialSkewCoefficients, load_bjornafjord
 
@@ -205,3 +214,182 @@ def test_bivariate_section_and_derivative_consistent():
     d_ad = jax.grad(jax.grad(P, argnums=0), argnums=1)(0.4, 0.2)
     assert float(d_an) == pytest.approx(float(d_ad), rel=1e-12)
     assert float(P.section(0.4)(0.2)) == pytest.approx(float(P(0.4, 0.2)), rel=1e-12)
+
+
+# ------------------------------------------------------------------------------------------------
+# Whole-domain conditions, smoothness regularisation, cross-validation (issue #18)
+# ------------------------------------------------------------------------------------------------
+
+
+def _random_poly(deg, seed=0):
+    return BivariatePolynomial(np.random.default_rng(seed).normal(size=(deg[0] + 1, deg[1] + 1)))
+
+
+def test_bernstein_coefficients_reproduce_the_polynomial_and_enclose_it():
+    # Independent reconstruction: Σ_kl b_kl B_k(u) B_l(v) with the Bernstein basis written here from
+    # scipy.special.comb equals P; corner coefficients are corner values (a Bernstein property); every
+    # value on a dense grid lies in [min b, max b]; the enclosure tightens with the degree elevation.
+    from scipy.special import comb
+
+    deg = (4, 3)
+    P = _random_poly(deg)
+    (a, b), (c, d) = SKEW_DOMAIN
+    for e in (0, 3):
+        bern = (bernstein_matrix(deg, (a, b), (c, d), e) @ np.asarray(P.coefficients).ravel()).reshape(
+            deg[0] + e + 1, deg[1] + e + 1)
+        u, v = np.random.default_rng(1).uniform(size=(2, 7))
+        def basis(n, xs):
+            return np.array([[comb(n, k) * x**k * (1 - x) ** (n - k) for k in range(n + 1)] for x in xs])
+
+        Bu, Bv = basis(deg[0] + e, u), basis(deg[1] + e, v)
+        np.testing.assert_allclose(np.einsum("pk,kl,pl->p", Bu, bern, Bv), P(a + (b - a) * u, c + (d - c) * v),
+                                   rtol=1e-10, atol=1e-10)
+        corners = np.asarray(P(np.array([a, a, b, b]), np.array([c, d, c, d])))
+        np.testing.assert_allclose(bern[[0, 0, -1, -1], [0, -1, 0, -1]], corners, rtol=1e-10, atol=1e-12)
+    bb, tt = np.meshgrid(np.linspace(a, b, 101), np.linspace(c, d, 101))
+    vals = np.asarray(P(bb, tt))
+    lo0, hi0 = bernstein_enclosure(P, elevation=0)
+    lo, hi = bernstein_enclosure(P, elevation=30)
+    assert lo0 <= lo <= vals.min() + 1e-12 and vals.max() - 1e-12 <= hi <= hi0
+    assert (vals.min() - lo) + (hi - vals.max()) < 0.1 * ((vals.min() - lo0) + (hi0 - vals.max()) + 1e-300)
+
+
+def test_smoothness_matrix_is_the_thin_plate_energy():
+    # xᵀRx against SciPy dblquad of P_uu² + 2P_uv² + P_vv² in normalised coordinates (independent);
+    # planes are in the null space (invariant).
+    deg = (3, 2)
+    P = _random_poly(deg, seed=3)
+    (a, b), (c, d) = SKEW_DOMAIN
+    R = smoothness_matrix(deg)
+    x = np.asarray(P.coefficients).ravel()
+
+    from numpy.polynomial import polynomial as npp
+
+    cm = np.asarray(P.coefficients)  # [i, j] multiplies β^i θ^j: numpy's polyval2d convention
+    d20, d02 = npp.polyder(cm, 2, axis=0), npp.polyder(cm, 2, axis=1)
+    d11 = npp.polyder(npp.polyder(cm, 1, axis=0), 1, axis=1)
+
+    def energy(v, u):
+        be, th = a + (b - a) * u, c + (d - c) * v
+        return ((b - a) ** 4 * npp.polyval2d(be, th, d20) ** 2 + 2 * (b - a) ** 2 * (d - c) ** 2
+                * npp.polyval2d(be, th, d11) ** 2 + (d - c) ** 4 * npp.polyval2d(be, th, d02) ** 2)
+
+    ref = scipy.integrate.dblquad(energy, 0.0, 1.0, 0.0, 1.0, epsabs=1e-10, epsrel=1e-10)[0]
+    assert x @ R @ x == pytest.approx(ref, rel=1e-8)
+    plane = np.zeros((4, 3))
+    plane[0, 0], plane[1, 0], plane[0, 1] = 0.3, -1.2, 2.0
+    assert abs(plane.ravel() @ R @ plane.ravel()) < 1e-10 * np.abs(R).max()
+    assert np.linalg.eigvalsh(R).min() > -1e-10 * np.abs(R).max()
+
+
+def test_smoothness_penalised_fit_equals_kkt_solution():
+    # Independent: the KKT system of min ‖Ax − b‖² + λ xᵀRx s.t. Cx = d solved by numpy lstsq.
+    name, lam = "Cz", 1e-4
+    deg, cons, v = COSTA2022_DEGREES[name], costa2022_constraints(name), DATA.column(name)
+    fit = fit_bivariate(B, T, v, deg, cons, smoothness=lam)
+    A = np.asarray(design_matrix(deg, T, B))
+    C, d, _ = constraint_matrix(cons, deg)
+    R = smoothness_matrix(deg)
+    K = np.block([[2 * (A.T @ A + lam * R), C.T], [C, np.zeros((C.shape[0], C.shape[0]))]])
+    ref = np.linalg.lstsq(K, np.concatenate([2 * A.T @ v, d]), rcond=None)[0][: A.shape[1]]
+    np.testing.assert_allclose(fit.polynomial(B, T), A @ ref, atol=1e-9)
+    # R² and residuals are those of the data alone; the penalty costs residual (never gains)
+    np.testing.assert_allclose(fit.residuals, v - A @ ref, atol=1e-9)
+    assert float(fit.r2) < float(fit_bivariate(B, T, v, deg, cons).r2)
+
+
+def test_cross_validation_equals_brute_force_leave_one_out():
+    # Brute force: refit with fit_bivariate without point k (same constraints, same λ) and predict it.
+    name = "Crx"
+    deg, cons, v = COSTA2022_DEGREES[name], costa2022_constraints(name), DATA.column(name)
+    weights = [0.0, 1e-4]
+    cv = cross_validate_smoothness(B, T, v, deg, cons, weights)
+    for i, lam in enumerate(weights):
+        errs = []
+        for k in range(v.size):
+            m = np.arange(v.size) != k
+            P = fit_bivariate(B[m], T[m], v[m], deg, cons, smoothness=lam).polynomial
+            errs.append(v[k] - float(P(B[k], T[k])))
+        assert cv.cv_rms[i] == pytest.approx(np.sqrt(np.mean(np.square(errs))), rel=1e-7)
+    assert cv.best_weight in weights and cv.cv_rms[weights.index(cv.best_weight)] == cv.cv_rms.min()
+    with pytest.raises(ValueError, match="weights"):
+        cross_validate_smoothness(B, T, v, deg, cons, [-1.0])
+
+
+@pytest.fixture(scope="module")
+def cz_bounded():
+    # C_z at the C22 degree (4, 4) with Table 2: the exact constrained optimum extrapolates to
+    # C_z(90°, 10°) ≈ 2.7 while the data span [−0.33, 0.16].  Box: the data range widened by one data
+    # span on each side (the stated physical range of the notebook).
+    v = DATA.column("Cz")
+    span = v.max() - v.min()
+    bound = BoxBound(v.min() - span, v.max() + span, elevation=1, label="Cz box")
+    deg, cons = COSTA2022_DEGREES["Cz"], costa2022_constraints("Cz")
+    return v, bound, fit_bivariate(B, T, v, deg, cons), fit_bivariate(B, T, v, deg, cons, bounds=[bound])
+
+
+def test_box_bound_holds_on_the_whole_domain_and_is_the_qp_optimum(cz_bounded):
+    v, bound, free, fit = cz_bounded
+    assert surface_range(free.polynomial)["grid_max"] > 2.0  # the defect issue #18 reports
+    # guaranteed over the continuum: the certified Bernstein enclosure is inside the box
+    lo, hi = bernstein_enclosure(fit.polynomial, elevation=bound.elevation)
+    assert bound.lower - 1e-12 <= lo and hi <= bound.upper + 1e-12
+    rng = surface_range(fit.polynomial, n=201)
+    assert bound.lower - 1e-12 <= rng["grid_min"] and rng["grid_max"] <= bound.upper + 1e-12
+    assert fit.active_inequalities and float(fit.constraint_violation) < 1e-10
+    # Table 2 still exact
+    for c in costa2022_constraints("Cz"):
+        g = np.linspace(-H, H, 5)
+        bb = g if c.beta_rad is None else np.full(5, c.beta_rad)
+        tt = g if c.theta_rad is None else np.full(5, c.theta_rad)
+        np.testing.assert_allclose(fit.polynomial.derivative(bb, tt, c.d_beta, c.d_theta), c.value, atol=1e-9)
+    # the same QP by SciPy SLSQP (independent solver)
+    deg = COSTA2022_DEGREES["Cz"]
+    A = np.asarray(design_matrix(deg, T, B))
+    C, d, _ = constraint_matrix(costa2022_constraints("Cz"), deg)
+    keep = []
+    for i in range(C.shape[0]):
+        if np.linalg.matrix_rank(C[keep + [i]]) > len(keep):
+            keep.append(i)
+    G, h, _ = bound.rows(deg)
+    D = 1.0 / np.linalg.norm(A, axis=0)  # column scaling x = D y (the monomials differ by 10⁴)
+    As, Cs, Gs = A * D, C[keep] * D, G * D
+    res = scipy.optimize.minimize(
+        lambda y: np.sum((As @ y - v) ** 2), np.zeros(A.shape[1]), method="SLSQP",
+        jac=lambda y: 2 * As.T @ (As @ y - v),
+        constraints=[{"type": "eq", "fun": lambda y: Cs @ y - d[keep], "jac": lambda y: Cs},
+                     {"type": "ineq", "fun": lambda y: Gs @ y - h, "jac": lambda y: Gs}],
+        options={"ftol": 1e-14, "maxiter": 1000})
+    assert res.success, res.message
+    ours = float(np.sum(np.asarray(fit.residuals) ** 2))
+    assert ours <= res.fun * (1 + 1e-6)
+    assert ours == pytest.approx(res.fun, rel=1e-4)
+    # the residual cost of the box: more than the unconstrained-at-infinity optimum, still R² > 0.99
+    assert ours > float(np.sum(np.asarray(free.residuals) ** 2)) and float(fit.r2) > 0.99
+
+
+def test_surface_range_outside_the_hull():
+    # P = β − 2θ: on the domain the extremes are at the corners (exact), outside the hull likewise.
+    P = BivariatePolynomial(np.array([[0.0, -2.0], [1.0, 0.0]]))
+    r = surface_range(P, exclude=SKEW_DATA_HULL, n=91)
+    (a, b), (c, d) = SKEW_DOMAIN
+    assert r["grid_max"] == pytest.approx(b - 2 * c) and r["argmax_deg"] == pytest.approx((90.0, -10.0))
+    assert r["grid_min"] == pytest.approx(a - 2 * d) and r["argmin_deg"] == pytest.approx((0.0, 10.0))
+    assert r["certified"] == pytest.approx((a - 2 * d, b - 2 * c))  # linear: the enclosure is exact
+
+
+def test_box_bound_bad_inputs():
+    with pytest.raises(ValueError, match="lower, upper"):
+        BoxBound()
+    with pytest.raises(ValueError, match="lower must be < upper"):
+        BoxBound(1.0, 0.0)
+    with pytest.raises(ValueError, match="theta_rad.*degrees"):
+        BoxBound(0.0, beta_rad=(0.0, 1.0), theta_rad=(-10.0, 10.0))
+    with pytest.raises(ValueError, match="elevation"):
+        BoxBound(0.0, elevation=-1)
+    with pytest.raises(ValueError, match="smoothness"):
+        fit_bivariate(B, T, DATA.column("Cz"), DEG, smoothness=-1.0)
+    with pytest.raises(ValueError, match="bounds"):
+        fit_bivariate(B, T, DATA.column("Cz"), DEG, bounds=[(0.0, 1.0)])
+    with pytest.raises(ValueError, match="method"):
+        fit_bivariate(B, T, DATA.column("Cz"), DEG, bounds=[BoxBound(-1.0, 1.0)], method="kkt")

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from identification.polynomials import Polynomial1D, costa2022_constraints, fit_bivariate
+from identification.polynomials import COSTA2022_DEGREES, Polynomial1D, costa2022_constraints, fit_bivariate
 from jaxaero.aero.skew import (
     SKEW_COEFFICIENTS,
     CosineRuleSkewCoefficients,
@@ -34,7 +34,7 @@ from jaxaero.forces.skew import (
 DATA = load_bjornafjord()
 H = 0.5 * math.pi
 B_DECK = 31.0
-DEG = {"Cx": (4, 3), "Cy": (4, 3), "Cz": (4, 3), "Crx": (4, 3), "Cry": (4, 4), "Crz": (4, 4)}
+DEG = COSTA2022_DEGREES  # the C22 degrees: "max" 3 for C_x, 4 for the other five
 # an arbitrary smooth normal-wind section (C_y, C_z, C_rx)(θ) (values typical of the C22 girder)
 NORMAL = NormalSectionCoefficients((Polynomial1D([0.072, 0.02, -1.5]), Polynomial1D([-0.147, 3.6, 2.0]),
                                     Polynomial1D([-0.012, -1.0, 0.5])))
@@ -57,16 +57,25 @@ def _samples(n=5, seed=0, v=True, motion=True):
 
 
 def test_data_matches_c22_appendix():
-    # Spot values of C22 Tables A1–A5 and the flags of the source file.
+    # Spot values of the C22 author's full-precision data file (shared/data, issue #18), which the
+    # printed Tables A1–A5 round to 3 significant figures (e.g. C_z(29.93°, 2.60°) = 0.1180021, printed
+    # 0.118, where the earlier transcription of a damaged print had 0.119).
     assert DATA.values.shape == (30, 6)
     k = np.flatnonzero((DATA.beta_deg == 0.0) & (DATA.theta_deg == 0.0))[0]
-    assert DATA.column("Cz")[k] == -1.47e-1 and DATA.column("Cy")[k] == 7.11e-2
-    k = np.flatnonzero((DATA.beta_deg == 49.94) & (DATA.theta_deg == -1.93))[0]
-    assert DATA.column("Crx")[k] == 2.30e-3
-    assert DATA.uncertain.sum() == 6 and DATA.uncertain[:, 2].sum() == 6  # first row of Table A4 (C_z)
-    assert np.all(DATA.theta_deg[DATA.uncertain[:, 2]] > 1.9)
-    assert DATA.forced_zero.sum() == 15 and np.all(DATA.values[DATA.forced_zero] == 0.0)
-    assert "Costa" in DATA.source
+    assert DATA.column("Cz")[k] == -1.468034707e-01 and DATA.column("Cy")[k] == 7.108606784e-02
+    k = np.flatnonzero((DATA.beta_deg == 49.93871) & (DATA.theta_deg == -1.931854))[0]
+    assert DATA.column("Crx")[k] == 2.296065674e-03
+    k = np.flatnonzero((np.round(DATA.beta_deg, 2) == 29.93) & (np.round(DATA.theta_deg, 2) == 2.60))[0]
+    assert DATA.column("Cz")[k] == 1.180021407e-01
+    # rounding the full-precision values to 3 significant figures gives the printed tables (≤ half an
+    # ulp of the 3rd digit): the two sources agree
+    nz = DATA.values != 0
+    rel = np.abs(DATA.values[nz] - np.asarray([float(f"{v:.2e}") for v in DATA.values[nz]])) / np.abs(DATA.values[nz])
+    assert rel.max() <= 5e-3
+    assert DATA.uncertain.sum() == 0  # the author's data file has no reconstructed values
+    assert DATA.forced_zero.sum() == 15 and np.all(DATA.values[DATA.forced_zero] == 0.0)  # β = 0: C_x, C_ry, C_rz
+    assert np.all(DATA.beta_deg[DATA.forced_zero.any(axis=1)] == 0.0)
+    assert "Costa" in DATA.source and "full precision" in DATA.source
 
 
 def test_geometry_eq6_eq11():

@@ -6,6 +6,20 @@ same frequency.  Frequencies are dimensionless:
 * Sears / Liepmann use ``k = omega b / U = K/2`` (b half-chord), as Theodorsen;
 * Davenport uses ``fhat = f B / U = K/(2 pi) = 1/V*``;
 * :class:`TabulatedAdmittance` uses Scanlan's ``K = B omega / U``.
+
+**Two readings of Davenport's expression** ``D(fhat) = 2 (7 fhat - 1 + exp(-7 fhat)) / (7 fhat)^2``
+(both in use; :func:`davenport_admittance_squared` returns D itself, the choice is the caller's):
+
+* ``"davenport"`` -- D is the *aerodynamic admittance function* |chi|^2 multiplying the force
+  spectrum (Davenport 1962, "The response of slender, line-like structures to a gusty wind",
+  Proc. ICE 23, where D is the spanwise-averaging/"aerodynamic admittance" of the force *spectrum*;
+  also the usual reading in textbooks, e.g. Dyrbye & Hansen, *Wind Loads on Structures*, 1997).  The
+  force amplitudes then carry ``chi = sqrt(D)``.
+* ``"davenport-amplitude"`` (alias ``"iabse"``) -- D multiplies the buffeting-force *amplitudes*, so
+  the force spectrum carries D^2.  This is what the IABSE Task Group 3.1 superstructure benchmark does
+  (Diana et al., Struct. Eng. Int. 2020; step 1.1a of REFERENCE_CASES.md): with this reading the
+  benchmark's RMS responses are reproduced (vertical within 6 %, torsional within 17 % at 15-75 m/s),
+  with the other the torsional RMS comes out 8-28 % high.
 """
 
 from __future__ import annotations
@@ -78,7 +92,9 @@ _DAV_N = 16  # terms; remainder < 2 * 0.5^16 / 18! ~ 5e-21
 
 
 def davenport_admittance_squared(fhat: ArrayLike) -> Float[Array, "*shape"]:
-    """Davenport's admittance ``|chi|^2 = 2 (7 fhat - 1 + exp(-7 fhat)) / (7 fhat)^2``.
+    """Davenport's expression ``D = 2 (7 fhat - 1 + exp(-7 fhat)) / (7 fhat)^2``, read as |chi|^2
+    (``"davenport"``) or as the amplitude chi itself (``"davenport-amplitude"``, IABSE TG3.1): see the
+    module docstring for the two readings and their sources.
 
     ``fhat = f B / U`` (REFERENCE_CASES, IABSE TG3.1 benchmark buffeting).  The 0/0 at
     ``fhat = 0`` is removed with the Taylor series ``sum_n 2 (-x)^n / (n + 2)!`` (x = 7 fhat) for

@@ -88,9 +88,10 @@ class SkewCoefficientData:
 
     Fields: ``beta_deg``, ``theta_deg`` (m,) tested angles in degrees (β, θ as defined in the module
     docstring); ``values`` (m, 6) coefficients in :data:`SKEW_COEFFICIENTS` order; ``uncertain`` (m, 6)
-    True where the source flags a value as uncertain (first row of Table A4, C_z, reconstructed from a
-    damaged print); ``forced_zero`` (m, 6) True where the authors forced a small measured value to 0 by
-    symmetry (β = 0: C_x, C_ry, C_rz); ``notes`` the per-row note strings; ``source`` a citation.
+    True where the source flags a value as uncertain (a note "Cz reconstructed …"; none in the shipped
+    full-precision file, which comes from the C22 author's published data rather than the printed
+    tables); ``forced_zero`` (m, 6) True where the value is 0 by symmetry (β = 0: C_x, C_ry, C_rz);
+    ``notes`` the per-row note strings; ``source`` a citation.
     """
 
     beta_deg: np.ndarray
@@ -120,8 +121,9 @@ class SkewCoefficientData:
 
 
 def load_bjornafjord() -> SkewCoefficientData:
-    """The 30 measured (β, θ) points × 6 coefficients of the Bjørnafjord girder (C22 Appendix), from
-    the package data ``jaxaero/data/skew_wind_coefficients_bjornafjord.csv``."""
+    """The 30 measured (β, θ) points × 6 coefficients of the Bjørnafjord girder (C22 Appendix) at full
+    precision (the C22 author's published data file; the printed tables round to 3 significant
+    figures), from the package data ``jaxaero/data/skew_wind_coefficients_bjornafjord.csv``."""
     with open(_DATA, newline="") as fh:
         lines = fh.readlines()
     source = lines[0].lstrip("# ").strip() if lines[0].startswith("#") else ""
@@ -135,7 +137,7 @@ def load_bjornafjord() -> SkewCoefficientData:
     for k, note in enumerate(notes):
         if "Cz reconstructed" in note:
             uncertain[k, SKEW_COEFFICIENTS.index("Cz")] = True
-        if "forced to 0" in note:
+        if "forced to 0" in note or "exactly 0 by symmetry" in note:
             for c in ("Cx", "Cry", "Crz"):
                 forced[k, SKEW_COEFFICIENTS.index(c)] = True
     return SkewCoefficientData(beta, theta, values, uncertain, forced, notes, source)

@@ -5,7 +5,10 @@
                           [--out result.csv] [--plot result.png] [--json]    (jaxaero.cli.simulate)
     jaxaero flutter [CASE] [--method pk|state-space|rfa|mbm|cmbm|selberg] [--model M]
                           [--sensitivities] [--json] [--plot F]              (jaxaero.cli.flutter)
-    jaxaero buffet CASE --samples N --speeds U1 U2 … [--model M] [--json]   (jaxaero.cli.buffet)
+    jaxaero buffet CASE [--speeds U1 U2 …] [--samples N] [--model M] [--admittance A] [--json]
+                       [--out F.csv] [--plot F.png]                  (jaxaero.cli.buffet)
+    jaxaero reliability [CASE] --wind gumbel:45,5 [--random N=D:P1,P2@TARGET] [--samples N] [--json]
+                                                                         (jaxaero.cli.reliability)
 
 ``CASE`` is an embedded case name (``jaxaero cases``) or a path to a case ``.toml`` file (format:
 :mod:`jaxaero.io`).  ``--model`` takes any name of the force-model registry
@@ -17,45 +20,129 @@ status name (``"successful"``, ``"diverged"``, …) and its ``status_code``.
 The command runs in float64: :func:`main` enables ``jax_enable_x64`` once, before any command runs
 (never at import).
 
+Start-up (issue #17): only the module of the command that runs is imported (``jaxaero --help`` imports
+them all), and compiled XLA programs are kept in a persistent compilation cache, so a second run of the
+same analysis skips XLA compilation.  The cache lives in ``$JAXAERO_CACHE_DIR`` or, by default,
+``$XDG_CACHE_HOME/jaxaero`` (``~/.cache/jaxaero``), one sub-directory per jax/jaxlib version (JAX's own
+cache keys also carry the versions, the backend and the compile options, so entries are never reused
+across versions).  Opt out with ``--no-cache`` or ``JAXAERO_NO_CACHE=1``; a cache directory set by the
+user through JAX's own ``JAX_COMPILATION_CACHE_DIR`` is respected.
+
 Adding a command: a module with ``add_subparser(subparsers)`` (which sets ``func=run``) and
-``run(args) -> int``, appended to :data:`COMMANDS`.
+``run(args) -> int``, named in :data:`COMMANDS`.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import os
+import pathlib
 import sys
 
-import jax
-
-from . import buffet, cases, flutter, simulate
 from ._common import CLIError
 
-__all__ = ["main", "build_parser", "COMMANDS", "CLIError"]
+__all__ = ["main", "build_parser", "COMMANDS", "CLIError", "cache_directory"]
 
-#: The command modules, in the order ``jaxaero --help`` lists them.
-COMMANDS = (cases, simulate, flutter, buffet)
+#: The command names and their modules (``jaxaero.cli.<module>``), in the order ``jaxaero --help``
+#: lists them.  A module is imported only when its command runs.
+COMMANDS = {
+    "cases": "cases",
+    "simulate": "simulate",
+    "flutter": "flutter",
+    "buffet": "buffet",
+    "reliability": "reliability",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command_module(name: str):
+    return importlib.import_module(f"{__name__}.{COMMANDS[name]}")
+
+
+def _requested_command(argv) -> str | None:
+    """The command named on the command line (its first non-option word), if it is a known one."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word if word in COMMANDS else None
+    return None
+
+
+def build_parser(commands=None) -> argparse.ArgumentParser:
+    """The argument parser with the sub-parsers of ``commands`` (default: every command)."""
     parser = argparse.ArgumentParser(prog="jaxaero", description="Bridge-deck aerodynamics in JAX.")
+    parser.add_argument(
+        "--no-cache", action="store_true",
+        help="do not use the persistent compilation cache (also: JAXAERO_NO_CACHE=1)",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for command in COMMANDS:
-        command.add_subparser(sub)
+    for name in COMMANDS if commands is None else commands:
+        _command_module(name).add_subparser(sub)
     return parser
+
+
+def cache_directory() -> pathlib.Path:
+    """Where the CLI keeps compiled programs: ``$JAXAERO_CACHE_DIR`` or ``$XDG_CACHE_HOME/jaxaero``
+    (default ``~/.cache/jaxaero``), in a sub-directory per jax/jaxlib version."""
+    import jax
+    import jaxlib
+
+    root = os.environ.get("JAXAERO_CACHE_DIR")
+    if not root:
+        xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        root = os.path.join(xdg, "jaxaero")
+    return pathlib.Path(root) / f"xla-jax{jax.__version__}-jaxlib{jaxlib.__version__}"
+
+
+def _enable_compilation_cache(no_cache: bool) -> None:
+    """Turn on JAX's persistent compilation cache for this process (every program, however small:
+    the CLI's programs each compile in well under JAX's default 1 s threshold)."""
+    import jax
+
+    if no_cache or os.environ.get("JAXAERO_NO_CACHE", "").strip() not in ("", "0"):
+        return
+    if not jax.config.jax_compilation_cache_dir:  # the user's JAX_COMPILATION_CACHE_DIR wins
+        path = cache_directory()
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError:  # a read-only home: run without the cache rather than fail
+            return
+        jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
 def main(argv=None) -> int:
     """Entry point of the ``jaxaero`` command; returns the exit code."""
-    jax.config.update("jax_enable_x64", True)
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    requested = _requested_command(argv)
+    parser = build_parser(None if requested is None else [requested])
     args = parser.parse_args(argv)  # argparse exits with code 2 on usage errors
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    _enable_compilation_cache(args.no_cache)
     try:
         return int(args.func(args))
     except (CLIError, ValueError, FileNotFoundError) as e:
         print(f"jaxaero {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except RuntimeError as e:  # a check inside jit (eqx.error_if): print its own message, not the trace
+        msg = runtime_error_message(e)
+        if msg is None:
+            raise
+        print(f"jaxaero {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+
+
+def runtime_error_message(e: BaseException) -> str | None:
+    """The message of an ``eqx.error_if`` check raised inside ``jit`` (an ``EquinoxRuntimeError``, or the
+    ``JaxRuntimeError`` that wraps it), without JAX's and Equinox's traceback text; None for anything else."""
+    import re
+
+    m = re.search(r"EquinoxRuntimeError: (.*?)(?:\n\s*\n|\n-{5,}|$)", str(e), flags=re.DOTALL)
+    return m.group(1).strip() if m else None
 
 
 if __name__ == "__main__":  # pragma: no cover

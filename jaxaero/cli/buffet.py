@@ -1,122 +1,468 @@
-"""``jaxaero buffet CASE --samples N --speeds U1 U2 … [--model M] [--json]``: buffeting of a case in
-turbulent wind.
+"""``jaxaero buffet CASE [--speeds U1 U2 …] [--samples N | --monte-carlo] [--model M] [--admittance A]
+[--self-excited model|fd|none] [--json] [--out F.csv] [--plot F.png]``: buffeting of a case in turbulent wind.
 
-For every mean speed: the frequency-domain σ of (y, z, θ) (:func:`jaxaero.buffeting.buffeting_response`,
-the case's force model linearised, unit or Davenport/Sears admittance, self-excited forces from the
-model's motion terms or — ``--self-excited fd`` — from the case's flutter derivatives) and the Monte Carlo
-ensemble σ with its 95 % interval and per-member statuses (:func:`jaxaero.ensemble.run_ensemble`; in
-JSON ``status`` is ``{RESULTS name: count}``).  ``--model`` takes any registered force model
-(:func:`jaxaero.forces.registry.names`); per-speed models (CQS, MQS, MBM, CMBM) are built once per
-speed.  Turbulence: von Kármán with intensities/length scales from the flags (defaults K17 §4: I_u 12 %,
-I_w 6 %, L_u 140 m, L_w 56 m), Davenport coherence.  Section cases only (one node) for the ensemble.
+**Frequency domain (default).**  For every mean speed the σ of (y, z, θ) at every node
+(:func:`jaxaero.buffeting.buffeting_response`): the buffeting matrix of the force model linearised about
+the mean state, the admittance, the self-excited forces (the model's motion terms, the case's flutter
+derivatives or none), the turbulence spectra with spanwise coherence, integrated up to ``--fmax``
+(default :data:`FMAX_FACTOR` × the highest natural frequency — the band the modes need).  The
+aeroelastic system is checked for stability at every speed: above U_cr there is no stationary response
+and the command prints ``UNSTABLE (U > U_cr ≈ …)`` (JSON ``status = "unstable"``, σ ``null``), never a
+number.
+
+**Monte Carlo (on request: ``--samples N`` or ``--monte-carlo``).**  The ensemble σ with its 95 %
+interval (Student t over the members; :func:`jaxaero.ensemble.run_ensemble`): time-domain runs of the
+force model itself (nonlinear if it is), no admittance (χ = 1), the model's own self-excited forces.
+When the Monte Carlo σ leaves its interval around the frequency-domain value the output says so and
+lists what differs between the two (nonlinearity, admittance, self-excited choice, start-up transient,
+diverged members).
+
+**Wind.**  From the case's ``[turbulence]`` (:mod:`jaxaero.io.turbulence`); the flags ``--speeds``,
+``--intensity``, ``--length-scale``, ``--coherence`` and ``--spectrum`` override it.  Without a
+``[turbulence]`` section the intensities and length scales must be given as flags (nothing is assumed),
+and a span model needs ``--coherence``.  **Admittance** from ``[aero.admittance]`` or ``--admittance``
+(one of them is required: ``unit``, ``sears``, ``davenport`` (D = |χ|²), ``davenport-amplitude`` /
+``iabse`` (χ = D, IABSE TG3.1)).
+
+Output: a line per speed (σ at node 0 of a section, or the largest σ along the span with its position
+for a span model), ``--json`` (per node for span models, with the node coordinates), ``--out`` CSV (one
+row per speed and node), ``--plot`` (σ along the span per speed; σ against U for a section).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import pathlib
 
 import numpy as np
 
+from .._results import RESULTS, status_code, status_name
+from .._tables import write_table
 from ..buffeting import (
+    ADMITTANCE_NAMES,
     BuffetingAerodynamics,
-    DavenportAdmittance,
     FlutterDerivativeSelfExcited,
     NoSelfExcited,
-    SearsAdmittance,
     UnitAdmittance,
+    admittance_from_name,
+    aeroelastic_eigenvalues,
+    aeroelastic_system,
     buffeting_response,
 )
 from ..ensemble import run_ensemble
+from ..flutter import flutter_speed
 from ..forces import registry
+from ..forces.base import AbstractLinearForceModel
 from ..io import load_case, per_speed
-from ..wind import DavenportCoherence, SpectralRepresentation, VonKarmanSpectrum
+from ..io.turbulence import COMPONENTS, SPECTRUM_KINDS, ComponentSpec, TurbulenceSpec
+from ..wind import SpectralRepresentation
+from ._common import CLIError
 
-__all__ = ["add_subparser", "run"]
+__all__ = ["add_subparser", "run", "FMAX_FACTOR", "DEFAULT_MC_SAMPLES"]
+
+#: Default upper frequency of the analysis: this many times the highest natural frequency (Hz).
+FMAX_FACTOR = 5.0
+#: Members per speed of ``--monte-carlo`` without ``--samples``.
+DEFAULT_MC_SAMPLES = 32
+DOFS = ("y", "z", "theta")
+UNITS = ("m", "m", "rad")
 
 
 def add_subparser(subparsers):
-    p = subparsers.add_parser("buffet", help="frequency-domain and Monte Carlo buffeting of a case")
+    p = subparsers.add_parser("buffet", help="frequency-domain (and on request Monte Carlo) buffeting of a case")
     p.add_argument("case", help="embedded case name or path to a case .toml")
-    p.add_argument("--samples", type=int, default=32, help="ensemble members per speed (0: frequency domain only)")
-    p.add_argument("--speeds", type=float, nargs="+", required=True, help="mean wind speeds (m/s)")
+    p.add_argument("--speeds", type=float, nargs="+", default=None,
+                   help="mean wind speeds (m/s); default the case's [turbulence] U or speeds")
+    p.add_argument("--samples", type=int, default=None,
+                   help="Monte Carlo members per speed (default 0: frequency domain only)")
+    p.add_argument("--monte-carlo", action="store_true",
+                   help=f"add the Monte Carlo ensemble ({DEFAULT_MC_SAMPLES} members unless --samples)")
     p.add_argument("--model", default=None, help=f"force model, a registered name ({', '.join(registry.names())}; "
                    "per-speed models are built for each speed; default the case's)")
-    p.add_argument("--duration", type=float, default=600.0, help="record length after the transient (s)")
-    p.add_argument("--transient", type=float, default=60.0, help="discarded start-up (s)")
-    p.add_argument("--dt", type=float, default=0.05, help="time step (s)")
-    p.add_argument("--fmax", type=float, default=None, help="highest simulated frequency (Hz; default Nyquist)")
-    p.add_argument("--intensity", type=float, nargs=3, default=(0.12, 0.09, 0.06), metavar=("IU", "IV", "IW"))
-    p.add_argument("--length-scale", type=float, nargs=3, default=(140.0, 50.0, 56.0), metavar=("LU", "LV", "LW"))
-    p.add_argument("--coherence", type=float, default=8.0, help="Davenport decay coefficient")
-    p.add_argument("--admittance", choices=("unit", "sears", "davenport"), default="unit")
-    p.add_argument("--self-excited", choices=("model", "fd", "none"), default="model")
+    p.add_argument("--duration", type=float, default=600.0, help="Monte Carlo record length after the transient (s)")
+    p.add_argument("--transient", type=float, default=60.0, help="discarded start-up of every member (s)")
+    p.add_argument("--dt", type=float, default=0.05, help="Monte Carlo time step (s)")
+    p.add_argument("--fmax", type=float, default=None,
+                   help=f"highest frequency of the analysis (Hz; default {FMAX_FACTOR:g} x the highest natural "
+                   "frequency, also used for the simulated wind)")
+    p.add_argument("--intensity", type=float, nargs=3, default=None, metavar=("IU", "IV", "IW"),
+                   help="turbulence intensities (>= 0; 0 switches a component off); overrides [turbulence]")
+    p.add_argument("--length-scale", type=float, nargs=3, default=None, metavar=("LU", "LV", "LW"),
+                   help="integral length scales (m); overrides [turbulence]")
+    p.add_argument("--coherence", type=float, default=None,
+                   help="Davenport coherence decay coefficient for every component; overrides [turbulence]")
+    p.add_argument("--spectrum", choices=SPECTRUM_KINDS, default=None,
+                   help="spectrum kind of every component; overrides [turbulence] (default there: required; "
+                   "without [turbulence]: von-karman)")
+    p.add_argument("--admittance", choices=tuple(ADMITTANCE_NAMES), default=None,
+                   help="aerodynamic admittance; overrides [aero.admittance] (davenport: D = |chi|^2; "
+                   "davenport-amplitude = iabse: chi = D)")
+    p.add_argument("--self-excited", choices=("model", "fd", "none"), default=None,
+                   help="self-excited forces of the frequency-domain analysis (default [aero.self_excited] or model)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print results as JSON")
+    p.add_argument("--out", default=None, help="write a CSV with one row per speed and node")
+    p.add_argument("--plot", default=None, help="write a plot of sigma along the span (or against U for a section)")
     p.set_defaults(func=run)
     return p
 
 
-def run(args) -> int:
-    if args.samples < 0:
-        raise ValueError(f"--samples must be >= 0, got {args.samples}")
-    if not args.speeds or any(not (u > 0) or not math.isfinite(u) for u in args.speeds):
-        raise ValueError(f"--speeds must be finite and > 0, got {args.speeds}")
-    case = load_case(args.case)
-    by_speed = per_speed(args.model or case.model_name)  # built for one mean speed
-    models = [case.force_model(args.model, U=u) for u in args.speeds] if by_speed else [case.force_model(args.model)]
-    st = case.structure
-    spec = VonKarmanSpectrum(args.intensity, args.length_scale)
-    coh = DavenportCoherence(args.coherence)
-    adm = {"unit": UnitAdmittance(), "sears": SearsAdmittance(), "davenport": DavenportAdmittance()}[args.admittance]
-    if args.self_excited == "fd":
+# ------------------------------------------------------------------------------------------------
+# Inputs
+# ------------------------------------------------------------------------------------------------
+
+
+def _check_output_path(flag, path):
+    if path is None:
+        return
+    parent = pathlib.Path(path).resolve().parent
+    if not parent.is_dir():
+        raise CLIError(f"{flag} {path}: the directory {str(parent)!r} does not exist")
+
+
+def _turbulence(case, args, n_nodes) -> TurbulenceSpec:
+    spec = case.turbulence
+    where = case.where
+    if spec is None:
+        missing = [f for f, v in (("--intensity", args.intensity), ("--length-scale", args.length_scale)) if v is None]
+        if missing:
+            raise CLIError(f"{where}: no [turbulence] section and no {' / '.join(missing)}: the turbulent wind is "
+                           "not defined (add [turbulence] to the case, see jaxaero.io.turbulence, or give "
+                           "--intensity IU IV IW --length-scale LU LV LW)")
+        kind = args.spectrum or "von-karman"
+        comps = tuple(ComponentSpec(kind, 0.0) for _ in COMPONENTS)
+        spec = TurbulenceSpec(None, comps, True)
+    for flag, vals in (("--intensity", args.intensity), ("--length-scale", args.length_scale)):
+        if vals is None:
+            continue
+        for c, v in zip(COMPONENTS, vals):
+            bad = not math.isfinite(v) or (v < 0 if flag == "--intensity" else v <= 0)
+            if bad:
+                raise CLIError(f"{flag}: {c} = {v!r}: must be finite and {'>= 0' if flag == '--intensity' else '> 0'}")
+    if args.coherence is not None and not (math.isfinite(args.coherence) and args.coherence >= 0):
+        raise CLIError(f"--coherence {args.coherence!r}: must be finite and >= 0")
+    spec = spec.with_overrides(args.intensity, args.length_scale, args.coherence, args.spectrum)
+    spec.check(where, n_nodes)
+    if not spec.active:
+        raise CLIError(f"{where}: every turbulence intensity is zero: nothing to respond to")
+    return spec
+
+
+def _speeds(case, args, turb):
+    speeds = args.speeds if args.speeds is not None else turb.speeds
+    if speeds is None:
+        raise CLIError(f"{case.where}: no mean wind speed: give --speeds U1 U2 … or U / speeds in [turbulence]")
+    if not speeds or any(not math.isfinite(u) or not u > 0 for u in speeds):
+        raise CLIError(f"--speeds must be finite and > 0, got {list(speeds)}")
+    return [float(u) for u in speeds]
+
+
+def _admittance(case, args):
+    if args.admittance is not None:
+        return admittance_from_name(args.admittance), args.admittance, args.admittance
+    if case.admittance is not None:
+        return case.admittance.admittance, case.admittance.label, case.admittance.kind
+    raise CLIError(f"{case.where}: no aerodynamic admittance given: add [aero.admittance] kind = … to the case "
+                   f"or pass --admittance {{{', '.join(ADMITTANCE_NAMES)}}}")
+
+
+def _self_excited(case, args):
+    kind = args.self_excited or case.self_excited or "model"
+    if kind == "fd":
         if case.flutter_derivatives is None:
-            raise ValueError(f"case {case.name!r} has no flutter derivatives: use --self-excited model|none")
-        se = FlutterDerivativeSelfExcited(case.flutter_derivatives, case.B, case.rho)
-    elif args.self_excited == "none":
-        se = NoSelfExcited()
-    else:
-        se = None
-    aeros = [BuffetingAerodynamics(m, case.B, adm, se) for m in models]
+            raise CLIError(f"{case.where}: self-excited = 'fd' but the case has no [aero.flutter_derivatives]: use "
+                           "--self-excited model|none")
+        return FlutterDerivativeSelfExcited(case.flutter_derivatives, case.B, case.rho), kind
+    if kind == "none":
+        return NoSelfExcited(), kind
+    return None, kind
+
+
+def _fd_label(model_name, model, se_kind, adm_label):
+    lin = isinstance(model, AbstractLinearForceModel)
+    what = (f"linear {model_name} (exact)" if lin else f"{model_name} linearised about the mean state (tangent)")
+    se = {"model": f"the motion terms of {model_name}", "fd": "the case's flutter derivatives",
+          "none": "none"}[se_kind]
+    return f"frequency domain: {what}; self-excited forces: {se}; admittance: {adm_label}"
+
+
+def _mc_label(model_name, model):
+    lin = isinstance(model, AbstractLinearForceModel)
+    return (f"time-domain Monte Carlo: {model_name} ({'linear' if lin else 'nonlinear'}) as integrated, its own "
+            "self-excited forces, no admittance (chi = 1)")
+
+
+# ------------------------------------------------------------------------------------------------
+# Run
+# ------------------------------------------------------------------------------------------------
+
+
+def run(args) -> int:
+    samples = args.samples if args.samples is not None else (DEFAULT_MC_SAMPLES if args.monte_carlo else 0)
+    if samples < 0:
+        raise CLIError(f"--samples must be >= 0, got {samples}")
+    for flag, v in (("--dt", args.dt), ("--duration", args.duration)):
+        if not (math.isfinite(v) and v > 0):
+            raise CLIError(f"{flag} {v!r}: must be finite and > 0 (s)")
+    if not (math.isfinite(args.transient) and args.transient >= 0):
+        raise CLIError(f"--transient {args.transient!r}: must be finite and >= 0 (s)")
+    if args.fmax is not None and not (math.isfinite(args.fmax) and args.fmax > 0):
+        raise CLIError(f"--fmax {args.fmax!r}: must be finite and > 0 (Hz)")
+    _check_output_path("--out", args.out)
+    _check_output_path("--plot", args.plot)
+    if args.plot is not None:
+        from ..plotting import require_matplotlib
+
+        require_matplotlib()
+
+    case = load_case(args.case)
+    st = case.structure
+    n_nodes = st.n_nodes
+    x = case.node_coordinates
+    if n_nodes > 1 and x is None:
+        raise CLIError(f"{case.where}: a span model ({n_nodes} nodes) needs node coordinates: give the structure as "
+                       "kind = 'modal' with mode_shapes_file (column x)")
+    turb = _turbulence(case, args, n_nodes)
+    speeds = _speeds(case, args, turb)
+    adm, adm_label, adm_kind = _admittance(case, args)
+    se, se_kind = _self_excited(case, args)
+    model_name = args.model.upper() if args.model else case.model_name
+    by_speed = per_speed(args.model or case.model_name)
+    models = [case.force_model(args.model, U=u) for u in speeds] if by_speed else [case.force_model(args.model)]
+    model_at = (lambda i: models[i]) if by_speed else (lambda i: models[0])
+    spec, coh = turb.spectrum(), turb.coherence()
+    f_nat = float(np.max(np.asarray(st.natural_frequencies_hz())))
+    f_max = FMAX_FACTOR * f_nat if args.fmax is None else float(args.fmax)
+    dt = float(args.dt)
+    if samples and f_max > 1.0 / dt * (1 - 1e-12):
+        raise CLIError(f"--fmax {f_max:g} Hz exceeds the Nyquist frequency 1/dt = {1 / dt:g} Hz of the simulated "
+                       "wind (sampled at dt/2 for RK4): lower --fmax or --dt")
+
+    aeros = [BuffetingAerodynamics(model_at(i), case.B, adm, se) for i in range(len(speeds))]
+    coords = x if n_nodes > 1 else None
+    fd = [buffeting_response(st, aeros[i], u, spec, coh if n_nodes > 1 else None, node_coordinates=coords,
+                             f_max=f_max) for i, u in enumerate(speeds)]
+    fd_status = [status_name(r.status) for r in fd]
+    u_cr = _critical_speeds(st, aeros, speeds, fd_status)
+
+    ens = None
+    if samples:
+        sigma, half, counts = _monte_carlo(st, models, by_speed, speeds, spec, coh, x, turb, samples, args, f_max)
+        ens = True
+    fd_label = _fd_label(model_name, model_at(0), se_kind, adm_label)
+    mc_label = _mc_label(model_name, model_at(0)) if samples else None
+
+    rows = []
+    for i, u in enumerate(speeds):
+        std = np.asarray(fd[i].node_std)  # (nodes, 3)
+        ok = fd_status[i] == "successful"
+        row = {"U": u, "status": fd_status[i], "status_code": status_code(fd[i].status),
+               "fd_std": _shape(std, n_nodes) if ok else None,
+               "fd_peak_factor": _shape(np.asarray(fd[i].peak_factor(args.duration)), n_nodes) if ok else None,
+               "growth_rate": _finite_or_none(float(fd[i].growth_rate))}
+        if fd_status[i] == "unstable":
+            row["U_cr"] = u_cr.get(i)
+            row["message"] = _unstable_text(u_cr.get(i))
+        if ens is not None:
+            row["mc_std"] = _shape(sigma[i], n_nodes)
+            row["mc_ci95"] = _shape(half[i], n_nodes)
+            row["mc_status"] = counts[i]
+            row["comparison"] = _compare(std if ok else None, sigma[i], half[i], model_at(i), adm, se_kind,
+                                         counts[i], samples, args, _decay_time(st, aeros[i], u) if ok else None)
+        rows.append(row)
+
+    if args.out is not None:
+        _write_csv(args.out, case, speeds, fd, fd_status, x, n_nodes, sigma if ens else None, half if ens else None)
+    if args.plot is not None:
+        _plot(args.plot, case, speeds, fd, fd_status, x, n_nodes, sigma if ens else None)
+
+    if args.json:
+        out = {"case": case.name, "samples": samples, "dofs": list(DOFS), "units": list(UNITS),
+               "model": model_name, "fd_model": fd_label, "mc_model": mc_label, "admittance": adm_kind,
+               "self_excited": se_kind, "turbulence": turb.describe(), "f_max_hz": f_max,
+               "results": rows}
+        if n_nodes > 1:
+            out["node_x"] = np.asarray(x).tolist()
+        print(json.dumps(out))
+        return 0
+    print(f"case {case.name}: sigma of (y [m], z [m], theta [rad]); wind {turb.describe()}; f_max {f_max:g} Hz")
+    print(f"  FD = {fd_label}")
+    if samples:
+        print(f"  MC = {mc_label}; {samples} members per speed, 95 % interval (Student t)")
+    for i, row in enumerate(rows):
+        print(_text_row(row, fd[i], x, n_nodes, samples))
+    return 0
+
+
+def _finite_or_none(v):
+    """Nested lists with non-finite numbers replaced by None (valid JSON, never a bare NaN)."""
+    if isinstance(v, list):
+        return [_finite_or_none(x) for x in v]
+    return v if isinstance(v, bool) or math.isfinite(v) else None
+
+
+def _shape(a, n_nodes):
+    a = np.asarray(a, dtype=float)
+    return _finite_or_none(a[0].tolist() if n_nodes == 1 else a.tolist())
+
+
+def _critical_speeds(st, aeros, speeds, fd_status):
+    """U_cr of the aeroelastic system (:func:`jaxaero.flutter.flutter_speed`) for every unstable speed
+    (None where no damping crossing is found below it: unstable from the start or static divergence)."""
+    out, cache = {}, {}
+    for i, u in enumerate(speeds):
+        if fd_status[i] != "unstable":
+            continue
+        system = aeroelastic_system(st, aeros[i])
+        key = id(aeros[i].model)
+        if key not in cache or cache[key][0] < u:
+            res = flutter_speed(system, u) if system is not None else None
+            ucr = float(res.U_cr) if res is not None and res.status == RESULTS.successful else None
+            cache[key] = (u, ucr)
+        out[i] = cache[key][1]
+    return out
+
+
+def _unstable_text(u_cr):
+    if u_cr is None:
+        return "UNSTABLE (the aeroelastic system has an eigenvalue with Re >= 0; no flutter crossing below this speed)"
+    return f"UNSTABLE (U > U_cr ≈ {u_cr:.4g} m/s)"
+
+
+def _monte_carlo(st, models, by_speed, speeds, spec, coh, x, turb, samples, args, f_max):
     dt = float(args.dt)
     n_disc = int(round(args.transient / dt))
     n_steps = int(round(args.duration / dt)) + n_disc
-    f_max = 0.5 / dt if args.fmax is None else float(args.fmax)
-    if st.n_nodes != 1 and args.samples:
-        raise ValueError("buffet: the Monte Carlo ensemble of the CLI supports section cases (one node)")
     nper = min(4096, 2 * ((n_steps - n_disc) // 4))
-    out = []
-    fd = [buffeting_response(st, aeros[i if by_speed else 0], u, spec, f_max=f_max) for i, u in enumerate(args.speeds)]
-    ens = None
-    if args.samples:
-        gen = SpectralRepresentation(spec, coh, [0.0], dt=dt / 2, n_samples=2 * n_steps + 1, f_max=f_max,
-                                     components=("u", "v", "w"))
-        groups = [(m, [u]) for m, u in zip(models, args.speeds)] if by_speed else [(models[0], list(args.speeds))]
-        sig, hal, counts = [], [], []
-        for m, us in groups:
-            ens = run_ensemble(st, m, gen, us, args.samples, seed=args.seed, dt=dt, n_steps=n_steps,
-                               discard_steps=n_disc, nperseg=nper, progress=not args.json)
-            s_, h_ = ens.q_std()
-            sig.append(s_)
-            hal.append(h_)
-            counts += ens.status_counts()
-        sigma, half = np.concatenate(sig), np.concatenate(hal)
-    for i, u in enumerate(args.speeds):
-        row = {"U": u, "fd_std": np.asarray(fd[i].node_std)[0].tolist(),
-               "fd_peak_factor": np.asarray(fd[i].peak_factor(args.duration))[0].tolist()}
-        if ens is not None:
-            row["mc_std"] = sigma[i, 0].tolist()
-            row["mc_ci95"] = half[i, 0].tolist()
-            row["status"] = counts[i]
-        out.append(row)
-    if args.json:
-        print(json.dumps({"case": case.name, "samples": args.samples, "dofs": ["y", "z", "theta"], "results": out}))
+    if nper < 2:
+        raise CLIError(f"--duration {args.duration:g} s at --dt {dt:g} s gives fewer than 4 samples for statistics")
+    coords = np.asarray(x) if st.n_nodes > 1 else [0.0]
+    gen = SpectralRepresentation(spec, coh, coords, dt=dt / 2, n_samples=2 * n_steps + 1, f_max=f_max,
+                                 components=turb.active)
+    groups = [(m, [u]) for m, u in zip(models, speeds)] if by_speed else [(models[0], list(speeds))]
+    sig, hal, counts = [], [], []
+    for m, us in groups:
+        ens = run_ensemble(st, m, gen, us, samples, seed=args.seed, dt=dt, n_steps=n_steps,
+                           discard_steps=n_disc, nperseg=nper, progress=not args.json)
+        s_, h_ = ens.q_std(z=_t_quantile(samples))
+        sig.append(s_)
+        hal.append(h_)
+        counts += ens.status_counts()
+    return np.concatenate(sig), np.concatenate(hal), counts
+
+
+def _decay_time(st, aero, U):
+    """Decay time 1/min(−Re λ) (s) of the slowest oscillatory aeroelastic mode of the time-domain model
+    at U (its own self-excited forces: what the Monte Carlo integrates)."""
+    lam = np.asarray(aeroelastic_eigenvalues(st, BuffetingAerodynamics(aero.model, aero.B), U))
+    rate = -lam.real[lam.imag > 0]
+    rate = rate[rate > 0]
+    return float(1.0 / rate.min()) if rate.size else None
+
+
+def _t_quantile(n):
+    """Two-sided 95 % Student-t factor for the mean of n members (n − 1 degrees of freedom): the honest
+    interval for few members (1.96 only as n → ∞)."""
+    import scipy.stats
+
+    return float(scipy.stats.t.ppf(0.975, max(n - 1, 1)))
+
+
+def _compare(fd_std, mc, half, model, adm, se_kind, counts, samples, args, t_decay):
+    """Whether the Monte Carlo σ lies within its 95 % interval of the frequency-domain σ, per node and
+    DOF, and the reasons the two can differ when it does not."""
+    if fd_std is None:
+        return {"within_interval": None, "reasons": ["the frequency-domain response does not exist (unstable)"]}
+    mc, half = np.asarray(mc), np.asarray(half)
+    scale = np.max(np.abs(fd_std), axis=0, keepdims=True)
+    relevant = np.abs(fd_std) > 1e-6 * np.maximum(scale, np.finfo(float).tiny)  # DOFs with a response
+    inside = np.where(relevant, np.abs(mc - fd_std) <= half, True)
+    reasons = []
+    if not inside.all():
+        if not isinstance(model, AbstractLinearForceModel):
+            reasons.append("nonlinearity: the Monte Carlo integrates the nonlinear model, the frequency domain its "
+                           "linearisation about the mean state (a linear model, e.g. --model LQS, compares like with "
+                           "like)")
+        if not isinstance(adm, UnitAdmittance):
+            reasons.append("admittance: the frequency domain applies it, the time-domain model has chi = 1 "
+                           "(--admittance unit compares like with like)")
+        if se_kind != "model":
+            reasons.append(f"self-excited forces: the frequency domain uses '{se_kind}', the Monte Carlo the model's "
+                           "own motion terms (--self-excited model compares like with like)")
+        if t_decay is not None and args.transient < 2 * t_decay:
+            reasons.append(f"transient: the discarded start-up ({args.transient:g} s) is shorter than 2 decay times "
+                           f"of the slowest aeroelastic mode ({2 * t_decay:.3g} s): the start from rest lowers the "
+                           "Monte Carlo σ (--transient)")
+        if counts.get("successful", samples) < samples:
+            reasons.append(f"only {counts.get('successful', 0)} of {samples} members succeeded")
+        if not reasons:
+            reasons.append("chance: a 95 % interval misses 1 time in 20 per value (more members narrow it)")
+    within = inside.tolist() if inside.shape[0] > 1 else inside[0].tolist()
+    return {"within_interval": within, "all_within": bool(inside.all()), "reasons": reasons}
+
+
+def _text_row(row, res, x, n_nodes, samples):
+    head = f"U = {row['U']:6.2f} m/s  "
+    if row["status"] != "successful":
+        return head + (row.get("message") or f"FD status {row['status']}: {RESULTS[res.status]}")
+    std = np.asarray(res.node_std)
+    if n_nodes == 1:
+        line = head + "FD " + " ".join(f"{v:.4g}" for v in std[0])
     else:
-        print(f"case {case.name}: sigma of (y [m], z [m], theta [rad]); {args.samples} members per speed")
-        for row in out:
-            line = f"U = {row['U']:6.2f} m/s  FD " + " ".join(f"{v:.4g}" for v in row["fd_std"])
-            if "mc_std" in row:
-                line += "  MC " + " ".join(f"{v:.4g}±{h:.2g}" for v, h in zip(row["mc_std"], row["mc_ci95"]))
-                line += f"  ok {row['status']['successful']}/{args.samples}"
-            print(line)
-    return 0
+        k = np.argmax(std, axis=0)
+        line = head + "FD max along span " + " ".join(f"{std[k[j], j]:.4g} (x={float(x[k[j]]):g})" for j in range(3))
+    if samples:
+        mc, h = np.asarray(row["mc_std"], dtype=float), np.asarray(row["mc_ci95"], dtype=float)  # None → NaN
+        if n_nodes == 1:
+            line += "  MC " + " ".join(f"{v:.4g}±{e:.2g}" for v, e in zip(mc, h))
+        else:
+            line += "  MC " + " ".join(f"{mc[k[j], j]:.4g}±{h[k[j], j]:.2g}" for j in range(3))
+        line += f"  ok {row['mc_status']['successful']}/{samples}"
+        cmp = row["comparison"]
+        if not cmp["all_within"]:
+            line += "\n    MC outside its interval around FD; differences: " + "; ".join(cmp["reasons"])
+    return line
+
+
+def _write_csv(path, case, speeds, fd, fd_status, x, n_nodes, sigma, half):
+    header = ["U", "node", "x", "status_code", *(f"fd_std_{d}" for d in DOFS)]
+    if sigma is not None:
+        header += [f"mc_std_{d}" for d in DOFS] + [f"mc_ci95_{d}" for d in DOFS]
+    data = []
+    xs = np.asarray(x) if n_nodes > 1 else np.zeros(1)
+    for i, u in enumerate(speeds):
+        std = np.asarray(fd[i].node_std)
+        for n in range(n_nodes):
+            r = [u, n, xs[n], status_code(fd[i].status), *std[n]]
+            if sigma is not None:
+                r += [*sigma[i, n], *half[i, n]]
+            data.append(r)
+    codes = ", ".join(f"{status_code(it)} = {name}" for name, it in RESULTS._name_to_item.items())
+    write_table(path, header, np.asarray(data, dtype=float),
+                comment=f"jaxaero buffet {case.name}: sigma of y [m], z [m], theta [rad] per speed and node\n"
+                        f"status codes: {codes} (unstable rows have NaN sigma)")
+
+
+def _plot(path, case, speeds, fd, fd_status, x, n_nodes, sigma):
+    from ..plotting import plot_sigma_along_span, save_figure
+
+    labels, units = ("y", "z", "θ"), UNITS
+    if n_nodes > 1:
+        curves = {f"FD U = {u:g} m/s": np.asarray(fd[i].node_std) for i, u in enumerate(speeds)
+                  if fd_status[i] == "successful"}
+        if sigma is not None:
+            curves.update({f"MC U = {u:g} m/s": sigma[i] for i, u in enumerate(speeds)})
+        if not curves:
+            raise CLIError("--plot: no stable speed to plot")
+        fig = plot_sigma_along_span(np.asarray(x), curves, labels, units, title=f"{case.name}: σ along the span")
+    else:
+        ok = [i for i in range(len(speeds)) if fd_status[i] == "successful"]
+        if not ok:
+            raise CLIError("--plot: no stable speed to plot")
+        curves = {"frequency domain": np.asarray([np.asarray(fd[i].node_std)[0] for i in ok])}
+        xs = np.asarray([speeds[i] for i in ok])
+        ref = {"Monte Carlo": (np.asarray(speeds), sigma[:, 0])} if sigma is not None else None
+        fig = plot_sigma_along_span(xs, curves, labels, units, reference=ref, xlabel="mean wind speed U [m/s]",
+                                    title=f"{case.name}: σ against U")
+    save_figure(fig, path)

@@ -17,7 +17,12 @@ Flutter speed of a case (default: the embedded IABSE 1.1a flat plate).  Methods:
 ``pk``/``state-space``/``rfa`` only).  ``--json`` prints ``U_cr, f_cr, K_cr, status, status_code,
 method, sensitivities, …`` as JSON; ``status`` is the :class:`jaxaero._results.RESULTS` name
 (``successful``, ``no_instability``, …; ``estimate`` for Selberg's formula).  ``--plot FILE`` writes
-the V–f and V–ζ diagrams.
+the V–f and V–ζ diagrams.  ``--speeds U1 U2 …`` adds the in-wind modes at those speeds
+(:func:`jaxaero.flutter.in_wind_modes`: frequency, damping ratio and modal shape of every mode, p-k for
+``pk``, eigenvalues of A(U) for ``state-space``/``rfa``), in the case's mode order and by its mode names
+(``[structure] mode_names``); the JSON also names the case modes (``mode_names``) and says which of them
+make up the flutter mode (``mode_participation``: kinetic-energy shares, ``flutter_mode_name``: the
+largest; ``branch`` is the sweep's branch index, ordered by still-air frequency).
 """
 
 from __future__ import annotations
@@ -38,10 +43,14 @@ from ..aero.derivatives import FlatPlateDerivatives
 from ..aero.rational import flat_plate_jones
 from ..aero.static import LinearStaticCoefficients
 from ..conventions import reduced_frequency
+from ..flutter.inwind import participation
+from ..flutter.tracking import tracked_sweep
 from ..forces import registry
 from ..forces.base import AbstractLinearForceModel
 from ..io import load_case
-from ..plotting import save_flutter_diagram
+from ..plotting import plot_flutter_diagram, save_figure
+from . import _aot
+from ._common import CLIError
 
 __all__ = ["METHODS", "add_subparser", "model_system", "run"]
 
@@ -61,6 +70,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--n-sweep", type=int, default=40, help="speeds in the seeding sweep (default 40)")
     p.add_argument("--sensitivities", action="store_true", help="also print dU_cr/dp")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--speeds", type=float, nargs="+", metavar="U", default=None,
+                   help="also report the in-wind modes (frequency, damping ratio, mode shape of every mode, in "
+                   "case order and by the case's mode names) at these speeds, m/s (pk, state-space, rfa)")
     p.add_argument("--plot", metavar="FILE", default=None, help="write V-f and V-zeta diagrams to FILE")
     p.set_defaults(func=run)
     return p
@@ -121,30 +133,54 @@ def _sensitivities(system, u_max, n_sweep):
     return out
 
 
-def _diagram(system, u_max, n_sweep, path, U_cr):
+def _diagram(system, u_max, n_sweep, path, out, case_name=""):
+    """V–f / V–ζ diagram: branches named after the structural modes, tracked by continuity and cut where
+    they stop being oscillatory (:func:`jaxaero.flutter.tracking.tracked_sweep`), U_cr, f_cr, U_d."""
     Us = jnp.linspace(u_max / n_sweep, u_max, max(n_sweep, 60))
-    if isinstance(system, fl.DerivativeSystem):
-        sw = fl.pk_sweep(system, Us)
-        sel = np.ones(sw.eigenvalues.shape[1], bool)
-    else:
-        sw = fl.eigen_sweep(system, Us)
-        sel = np.asarray(jnp.imag(sw.eigenvalues).min(axis=0) > 0)  # one of each conjugate pair
-    save_flutter_diagram(np.asarray(sw.U), np.asarray(sw.frequency_hz)[:, sel], np.asarray(sw.damping_ratio)[:, sel],
-                         path, U_cr=U_cr)
+    sw = fl.pk_sweep(system, Us) if isinstance(system, fl.DerivativeSystem) else fl.eigen_sweep(system, Us)
+    B = getattr(system, "B", None) or getattr(getattr(system, "model", None), "B", None)  # chord, for mode names
+    tracked = tracked_sweep(sw, system.structure, None if B is None else float(B))
+    fig = plot_flutter_diagram(None, tracked=tracked, U_cr=out.get("U_cr"), f_cr=out.get("f_cr"),
+                               U_divergence=out.get("U_divergence"), flutter_branch=out.get("branch"),
+                               title=f"{case_name}: V–f / V–ζ ({out.get('method')})")
+    save_figure(fig, path)
 
 
 def _status(item) -> dict:
     return {"status": status_name(item), "status_code": status_code(item)}
 
 
+def _check_flags(args):
+    """Flag values checked before any work (CLIError → exit 2 naming the flag)."""
+    if not (math.isfinite(args.u_max) and args.u_max > 0):
+        raise CLIError(f"--u-max must be a finite speed > 0 (m/s), got {args.u_max!r}")
+    if args.n_sweep < 2:
+        raise CLIError(f"--n-sweep must be an integer >= 2 (speeds in the seeding sweep), got {args.n_sweep}")
+    if args.sensitivities and args.method in ("mbm", "cmbm", "selberg"):
+        raise CLIError(f"--sensitivities: dU_cr/dp needs the differentiable flutter root (--method pk, state-space "
+                       f"or rfa), not --method {args.method}")
+
+
+def _finite_sensitivities(r, system, u_max, n_sweep):
+    """(sensitivities, status name): dU_cr/dp only where a flutter speed exists (else None and the flutter
+    status); a non-finite derivative becomes None (JSON null) with status ``nonfinite``."""
+    if not bool(r.ok):
+        return None, status_name(r.status)
+    sens = _sensitivities(system, u_max, n_sweep)
+    bad = [k for k, v in sens.items() if not math.isfinite(v)]
+    return {k: (None if k in bad else v) for k, v in sens.items()}, ("nonfinite" if bad else "successful")
+
+
 def run(args) -> int:
+    _check_flags(args)
     try:
         case = load_case(args.case)
     except (ValueError, OSError) as e:
         print(f"jaxaero flutter: {e}", file=sys.stderr)
         return 2
     method = args.method or ("pk" if case.flutter_derivatives is not None else "state-space")
-    out = {"case": case.name, "method": method, "U_max": args.u_max, "sensitivities": None}
+    out = {"case": case.name, "method": method, "U_max": args.u_max, "sensitivities": None,
+           "mode_names": list(case.modes)}
     try:
         if args.model is not None and method != "state-space":
             raise ValueError(f"--model {args.model}: only used by --method state-space (got --method {method})")
@@ -167,24 +203,36 @@ def run(args) -> int:
                 k = int(np.argmin(np.abs(np.asarray(sw.U) - U))) if found else 0
                 fcr = float(np.asarray(sw.frequency_hz)[k, int(b)]) if found else float("nan")
                 K_cr = float(reduced_frequency(2 * math.pi * fcr, U, case.B)) if found else None
+                sweep_ok = bool(sw.status == RESULTS.successful)  # else e.g. unstable_at_u_min
                 out.update(U_cr=U, f_cr=fcr, K_cr=K_cr,
-                           **_status(RESULTS.successful if found else RESULTS.no_instability),
+                           **_status(RESULTS.successful if found else
+                                     RESULTS.no_instability if sweep_ok else sw.status),
                            U_divergence=None, mode=None)
             else:
-                r = fl.flutter_speed(system, args.u_max, n_sweep=args.n_sweep)
+                r = _aot.flutter_speed(system, args.u_max, n_sweep=args.n_sweep)  # kept program (cli._aot)
                 mode = np.asarray(r.mode)
                 out.update(
                     U_cr=float(r.U_cr), f_cr=float(r.f_cr), K_cr=float(r.K_cr), **_status(r.status),
                     U_divergence=float(r.U_divergence), branch=int(r.branch),
                     mode=[[float(v.real), float(v.imag)] for v in mode] if np.all(np.isfinite(mode)) else None,
                 )
+                if np.all(np.isfinite(mode)):  # which of the case's modes the flutter mode is made of
+                    share = participation(case.structure, mode)
+                    out["mode_participation"] = {nm: float(x) for nm, x in zip(case.modes, share)}
+                    out["flutter_mode_name"] = case.modes[int(np.argmax(share))]
                 if args.sensitivities:
-                    out["sensitivities"] = _sensitivities(system, args.u_max, args.n_sweep)
+                    out["sensitivities"], out["sensitivities_status"] = _finite_sensitivities(
+                        r, system, args.u_max, args.n_sweep)
+        if args.speeds is not None:
+            if system is None or method in ("mbm", "cmbm"):
+                raise ValueError("--speeds: in-wind modes need --method pk, state-space or rfa "
+                                 f"(got --method {method})")
+            out["in_wind_modes"] = fl.in_wind_modes(system, args.speeds).as_dict(case.modes)
     except ValueError as e:
         print(f"jaxaero flutter: {e}", file=sys.stderr)
         return 2
     if args.plot and system is not None:
-        _diagram(system, args.u_max, args.n_sweep, args.plot, out["U_cr"])
+        _diagram(system, args.u_max, args.n_sweep, args.plot, out, case.name)
     clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
     if args.json:
         print(json.dumps(clean, indent=2))
@@ -204,8 +252,18 @@ def run(args) -> int:
         if out["sensitivities"]:
             print("  sensitivities dU_cr/dp:")
             for k, v in out["sensitivities"].items():
-                print(f"    {k:32s} {v:+.6e}")
+                print(f"    {k:32s} {v:+.6e}" if v is not None else f"    {k:32s} (non-finite)")
+        elif "sensitivities_status" in out:
+            print(f"  sensitivities: none (status {out['sensitivities_status']})")
         if args.plot and system is not None:
             print(f"  wrote {args.plot}")
+        for row in out.get("in_wind_modes", []):
+            print(f"  in-wind modes at U = {row['U']:g} m/s ({method}):")
+            for m in row["modes"]:
+                f, z = m["frequency_hz"], m["damping_ratio"]
+                shape = ", ".join(f"{k} {a:+.3f}{b:+.3f}i" for k, (a, b) in m["shape"].items()
+                                  if a is not None and b is not None)
+                print(f"    {m['name']:>10s}  f = {f if f is not None else float('nan'):.5f} Hz  "
+                      f"zeta = {z if z is not None else float('nan'):+.5f}  shape: {shape}")
     return 0
 

@@ -20,6 +20,7 @@ Float64 is required for the eigen analysis and the roots (tests, CLI and noteboo
 package does not flip the config).
 """
 
+from .inwind import InWindModes, in_wind_modes
 from .modewise import (
     cmbm_flutter,
     complex_mode_by_mode,
@@ -64,6 +65,8 @@ __all__ = [
     "RationalSystem",
     "Seeding",
     "ShiftedFlutterDerivatives",
+    "InWindModes",
+    "in_wind_modes",
     "cmbm_flutter",
     "complex_mode_by_mode",
     "divergence_speed",

@@ -33,6 +33,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .._validate import check_float64, concrete_or_none, fmt_value
 from ..aero.rational import fd_to_matrices
 from ..forces.corrected import ModifiedQuasiSteady
 from .sweeps import EigenSweep, first_crossing, mode_wise_sweep, pk_refine, pk_sweep
@@ -61,8 +62,11 @@ def mode_wise_aero(system: DerivativeSystem, U, omegas, coupled: bool = True):
 
 
 def _crossing_speed(sw: EigenSweep):
+    """First + → − damping crossing (linear interpolation); NaN when there is none, or when a branch
+    already grows at the first speed (``sw.status`` is then ``unstable_at_u_min``: no onset to bracket)."""
     zeta = sw.damping_ratio
     found, k, b = first_crossing(zeta, jnp.ones(zeta.shape[1], bool))
+    found = found & ~sw.unstable_at_start()
     z0, z1 = zeta[k, b], zeta[k + 1, b]
     t = z0 / jnp.where(z0 - z1 == 0, 1.0, z0 - z1)
     U = sw.U[k] + t * (sw.U[k + 1] - sw.U[k])
@@ -77,13 +81,26 @@ def _mode_wise_flutter(system, U_max, n_sweep, cmbm, n_iter, coupled):
     return U, b, sw
 
 
+def _check_mode_wise(where, U_max, n_sweep):
+    check_float64(where, "mode-wise (MBM/CMBM) flutter analysis")
+    if isinstance(n_sweep, bool) or not isinstance(n_sweep, (int, np.integer)) or n_sweep < 2:
+        raise ValueError(f"{where}: n_sweep must be an integer >= 2, got {n_sweep!r}")
+    u = concrete_or_none(U_max)
+    if u is not None and not (np.all(np.isfinite(u)) and np.all(u > 0)):
+        raise ValueError(f"{where}: U_max must be finite and > 0 (m/s), got {fmt_value(u)}")
+
+
 def mbm_flutter(system: DerivativeSystem, U_max, n_sweep: int = 400, aero_coupling: bool = False):
     """MBM flutter (K17 §2.4, mode by mode): every mode carries only its own self-excited forces (no
     aerodynamic coupling between modes; ``aero_coupling=True`` keeps the cross terms), with the flutter
     derivatives frozen at its still-air natural frequency (K_j = B ω_j/U), no frequency iteration.  Only
     single-mode (e.g. torsional, A2 > 0) flutter can appear.  U_cr (m/s) by linear interpolation of the
     first damping sign change on a fine sweep of ``n_sweep`` speeds up to ``U_max`` (NaN if none; not
-    differentiable).  Returns (U_cr, branch, sweep)."""
+    differentiable).  Returns (U_cr, branch, sweep); U_cr is NaN either because nothing crosses below
+    ``U_max`` or because ``sweep.status`` is not successful (``unstable_at_u_min``: a mode already has
+    negative damping at the first speed U_max/n_sweep, e.g. a traced negative damping ratio; ``nonfinite``).
+    Float64 required (``ValueError`` otherwise)."""
+    _check_mode_wise("mbm_flutter", U_max, n_sweep)
     return _mode_wise_flutter(system, jnp.asarray(U_max, dtype=float), n_sweep, False, 1, aero_coupling)
 
 
@@ -91,7 +108,9 @@ def cmbm_flutter(system: DerivativeSystem, U_max, n_sweep: int = 400, n_iter: in
     """CMBM flutter (K17 §2.4, complex mode by mode): the forces due to mode j's motion use the flutter
     derivatives at mode j's in-wind (complex-mode) frequency Im λ_j, iterated to consistency at every
     speed, with the aerodynamic coupling between modes kept.  Comparing with :func:`mbm_flutter` shows the
-    coupling effect of K17 Table 1.  Returns (U_cr, branch, sweep)."""
+    coupling effect of K17 Table 1.  Returns (U_cr, branch, sweep), U_cr NaN as in :func:`mbm_flutter`
+    (no crossing, or ``sweep.status`` ``unstable_at_u_min``/``nonfinite``).  Float64 required."""
+    _check_mode_wise("cmbm_flutter", U_max, n_sweep)
     return _mode_wise_flutter(system, jnp.asarray(U_max, dtype=float), n_sweep, True, n_iter, True)
 
 

@@ -20,6 +20,11 @@ breaking the batch.
 Outcomes (``FlutterResult.status``, items of :class:`jaxaero._results.RESULTS`):
 
 * ``successful`` — flutter: an oscillatory mode loses damping first;
+* ``unstable_at_u_min`` — a root already grows at the first speed of the sweep (``U_min``): no damping
+  crossing can be bracketed and no flutter speed exists (``U_cr`` = NaN).  Produced by a non-physical
+  structure (negative damping ratio, a damping matrix that is not positive semi-definite — refused at
+  construction when concrete, so this status is how a traced one inside ``vmap``/``grad`` is reported) or
+  by a ``U_min`` above the instability;
 * ``static_divergence`` — a static divergence (``U_divergence``) comes first;
 * ``no_instability`` — nothing below ``U_max`` (``U_cr`` = NaN);
 * ``not_converged`` — the root finder failed (``throw=False``: reported, never raised inside ``jit``);
@@ -36,13 +41,15 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array
 
 from .._results import RESULTS, first_failure, maybe_throw, status_message
 from .._roots import newton_root
+from .._validate import check_float64, concrete_or_none, fmt_value, traced_violations_as_nan
 from ..structure import AbstractStructure
-from .sweeps import first_crossing
-from .systems import AbstractFlutterSystem, check_float64
+from .sweeps import first_crossing, unstable_at_first_speed
+from .systems import AbstractFlutterSystem
 
 __all__ = ["DivergenceResult", "FlutterResult", "divergence_speed", "flutter_speed", "torsional_participation"]
 
@@ -58,7 +65,8 @@ class FlutterResult(eqx.Module):
         branch: index of the sweep branch that goes unstable (p-k: the structural mode it started from).
         U_divergence: static divergence speed (m/s), NaN if none below U_max.
         status: a :class:`~jaxaero._results.RESULTS` item (module docstring): successful (flutter),
-            static_divergence, no_instability, not_converged, nonfinite or k_out_of_range.
+            unstable_at_u_min, static_divergence, no_instability, not_converged, nonfinite or
+            k_out_of_range.
         B: chord (for K_cr).
     """
 
@@ -128,7 +136,8 @@ def divergence_speed(system: AbstractFlutterSystem, U_max, *, throw: bool = Fals
     divergence speed was found.
     """
     check_float64("divergence_speed")
-    Ud, status = _divergence(system, jnp.asarray(U_max, dtype=float))
+    with traced_violations_as_nan():
+        Ud, status = _divergence(system, jnp.asarray(U_max, dtype=float))
     return DivergenceResult(Ud, maybe_throw(status, throw, "divergence_speed"))
 
 
@@ -193,8 +202,9 @@ def flutter_speed(
        per speed and iteration with each mode's aerodynamic column at that mode's in-wind frequency
        (``n_iter`` iterations, warm-started), or ``seed="pk"`` (:func:`~jaxaero.flutter.sweeps.pk_sweep`).
        Either only brackets the crossing: the root below is the exact flutter point.
-    2. Take the first speed interval where a valid branch's damping ratio changes sign; seed (U, ω, v)
-       by linear interpolation.
+    2. If a root already grows at the first speed, stop: ``unstable_at_u_min`` (no onset to bracket).
+       Else take the first speed interval where a valid branch's damping ratio changes sign; seed
+       (U, ω, v) by linear interpolation.
     3. Solve E(U, ω) v = 0, cᴴv = 1 by Newton (optimistix; at most ``max_steps`` steps, tolerances
        ``rtol``/``atol`` on the step and ``atol`` on the scaled residual); derivatives of every order by
        the implicit function theorem.
@@ -210,9 +220,27 @@ def flutter_speed(
     if seed not in ("cmbm", "pk"):
         raise ValueError(f"flutter_speed: seed must be 'cmbm' or 'pk', got {seed!r}")
     check_float64("flutter_speed")
-    r = _flutter_speed(system, U_max, U_min, n_sweep=n_sweep, n_iter=n_iter, seed=seed, max_steps=max_steps,
-                       rtol=rtol, atol=atol, check_divergence=check_divergence)
+    _check_sweep_arguments("flutter_speed", U_max, U_min, n_sweep)
+    with traced_violations_as_nan():  # a failed traced check becomes a status, not a run-time error
+        r = _flutter_speed(system, U_max, U_min, n_sweep=n_sweep, n_iter=n_iter, seed=seed,
+                           max_steps=max_steps, rtol=rtol, atol=atol, check_divergence=check_divergence)
     return eqx.tree_at(lambda r: r.status, r, maybe_throw(r.status, throw, "flutter_speed"))
+
+
+def _check_sweep_arguments(where, U_max, U_min, n_sweep):
+    """Concrete sweep arguments: ValueError naming the argument (traced speeds are left to the status:
+    a non-positive traced U_max gives ``nonfinite``/``no_instability``)."""
+    if isinstance(n_sweep, bool) or not isinstance(n_sweep, (int, np.integer)) or n_sweep < 2:
+        raise ValueError(f"{where}: n_sweep must be an integer >= 2 (speeds in the seeding sweep), got {n_sweep!r}")
+    u_max = concrete_or_none(U_max)
+    if u_max is not None and not (np.all(np.isfinite(u_max)) and np.all(u_max > 0)):
+        raise ValueError(f"{where}: U_max must be finite and > 0 (m/s), got {fmt_value(u_max)}")
+    u_min = None if U_min is None else concrete_or_none(U_min)
+    if u_min is not None:
+        if not (np.all(np.isfinite(u_min)) and np.all(u_min >= 0)):
+            raise ValueError(f"{where}: U_min must be finite and >= 0 (m/s), got {fmt_value(u_min)}")
+        if u_max is not None and not np.all(u_min < u_max):
+            raise ValueError(f"{where}: U_min = {fmt_value(u_min)} must be below U_max = {fmt_value(u_max)} (m/s)")
 
 
 @eqx.filter_jit
@@ -238,6 +266,7 @@ def _flutter_speed(
     seeding = sys_ng.seeding_sweep(Us, seed=seed, n_iter=n_iter)
     sw, V = seeding.sweep, seeding.vectors
     zeta = sw.damping_ratio
+    unstable0 = unstable_at_first_speed(sw.eigenvalues) | sys_ng.structure.still_air_unstable()
     found, k, b = first_crossing(zeta, seeding.valid)
     z0, z1 = zeta[k, b], zeta[k + 1, b]
     t = jnp.clip(z0 / jnp.where(z0 - z1 == 0, 1.0, z0 - z1), 0.0, 1.0)
@@ -263,12 +292,13 @@ def _flutter_speed(
     k_out = system.k_out_of_range(U_cr, om_cr)
     status = first_failure(
         (~finite_sweep, RESULTS.nonfinite),
+        (unstable0, RESULTS.unstable_at_u_min),
         (div_first, RESULTS.static_divergence),
         (~found, RESULTS.no_instability),
         (~conv, RESULTS.not_converged),
         (k_out, RESULTS.k_out_of_range),
     )
-    good = found & conv & finite_sweep
+    good = found & conv & finite_sweep & ~unstable0
     nan = jnp.asarray(jnp.nan)
     return FlutterResult(
         U_cr=jnp.where(good, U_cr, nan),

@@ -10,7 +10,13 @@
 Mode tracking (explicit, never by sorting eigenvalues): eigenvectors with their velocity block divided
 by |λ| (so that a lightly damped mode and its conjugate are orthogonal) are compared by the MAC
 |v_refᴴ v|² with the previous speed's, and branches are assigned greedily by maximum MAC.  Every
-eigenvalue along the sweep is returned (:class:`EigenSweep`), not just the last.
+eigenvalue along the sweep is returned (:class:`EigenSweep`), not just the last, with a status
+(:attr:`EigenSweep.status`): ``unstable_at_u_min`` when a root already grows at the first speed (the
+sweep then cannot bracket a flutter onset: negative structural damping, or a first speed above the
+instability), ``nonfinite`` for NaN/inf eigenvalues.
+
+The public sweeps refuse float32 (``ValueError`` naming the function; eigenvectors of lightly damped,
+nearly coincident modes are not resolved in single precision) unless called with ``allow_float32=True``.
 
 This module sits below :mod:`jaxaero.flutter.systems` (the systems' ``seeding_sweep`` capability runs
 these sweeps), so it uses only the systems' methods: ``state_matrix(U)`` and ``n_modes`` of a state-space
@@ -25,6 +31,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._results import RESULTS, first_failure
+from .._validate import check_float64
 from ..conventions import reduced_frequency
 from ..structure import AbstractStructure
 
@@ -88,6 +96,9 @@ class EigenSweep(eqx.Module):
     ``eigenvectors`` (nU, n_states, N) complex (unit norm, columns = branches); ``n_modes``.  For a
     state-space system N = n_states (every eigenvalue, conjugates and lag roots included); for a p-k sweep
     N = n_modes (one branch per structural mode, Im λ > 0) and ``K_outside`` flags FD reads outside a table.
+    ``still_air_unstable`` (Bool, or None when the system has no structure): the structure alone grows at
+    U = 0 (:meth:`jaxaero.structure.AbstractStructure.still_air_unstable`), which a sweep starting above
+    U = 0 can miss (aerodynamic damping may hide a slightly negative structural damping at U[0]).
     """
 
     U: Float[Array, " nU"]
@@ -95,6 +106,7 @@ class EigenSweep(eqx.Module):
     eigenvectors: Array
     n_modes: int = eqx.field(static=True)
     K_outside: Array | None = None
+    still_air_unstable: Array | None = None
 
     @property
     def frequency_hz(self):
@@ -115,6 +127,45 @@ class EigenSweep(eqx.Module):
         """(N,) mask of branches with Im λ > 0 at the first speed (one of each conjugate pair)."""
         return jnp.imag(self.eigenvalues[0]) > 0
 
+    @property
+    def status(self) -> RESULTS:
+        """:class:`~jaxaero._results.RESULTS` item of the sweep: ``nonfinite`` (a NaN/inf eigenvalue),
+        ``unstable_at_u_min`` (a root with Re λ > 0 already at the first speed, or the structure unstable in
+        still air: :meth:`unstable_at_start`) or ``successful``.  Batched sweeps (``vmap``) give one status
+        per sweep."""
+        W = self.eigenvalues
+        return first_failure(
+            (~jnp.all(jnp.isfinite(W), axis=(-2, -1)), RESULTS.nonfinite),
+            (self.unstable_at_start(), RESULTS.unstable_at_u_min),
+        )
+
+    def unstable_at_start(self):
+        """Bool: a root grows at ``U[0]`` (:func:`unstable_at_first_speed`) or the structure alone grows in
+        still air (``still_air_unstable``): no flutter onset can be bracketed by this sweep."""
+        out = unstable_at_first_speed(self.eigenvalues)
+        return out if self.still_air_unstable is None else out | self.still_air_unstable
+
+
+#: Growth rates Re λ up to this fraction of the largest |λ| count as neutral (eigen-solver round-off of a
+#: lightly damped or undamped mode is ~1e-14 of it in float64).
+GROWTH_TOLERANCE = 1e-9
+
+
+def unstable_at_first_speed(eigenvalues):
+    """Whether some root already grows at the first speed of a sweep: Re λ > GROWTH_TOLERANCE · max|λ|
+    at ``eigenvalues[..., 0, :]`` ((…, nU, N) complex; leading batch axes allowed).  A flutter onset
+    (damping crossing + → −) cannot be bracketed by such a sweep: the structure has negative damping
+    (non-physical), or the sweep starts above an instability."""
+    w0 = eigenvalues[..., 0, :]
+    scale = jnp.max(jnp.abs(jnp.where(jnp.isfinite(w0), w0, 0.0)), axis=-1, keepdims=True)
+    return jnp.any(jnp.real(w0) > GROWTH_TOLERANCE * scale, axis=-1)
+
+
+def _still_air(system):
+    """The still-air instability flag of ``system.structure`` (None for a bare state-space system)."""
+    structure = getattr(system, "structure", None)
+    return None if structure is None else structure.still_air_unstable()
+
 
 def first_crossing(zeta, valid):
     """zeta (nU, N): first k with zeta[k] > 0 ≥ zeta[k+1] for branches marked valid (N,).
@@ -134,12 +185,19 @@ def first_crossing(zeta, valid):
 # ----------------------------------------------------------------------------------------------------
 
 
-@eqx.filter_jit
-def eigen_sweep(system: eqx.Module, U) -> EigenSweep:
+def eigen_sweep(system: eqx.Module, U, *, allow_float32: bool = False) -> EigenSweep:
     """All eigenvalues/eigenvectors of A(U) of a state-space system (anything with ``state_matrix(U)``
     and ``n_modes``, e.g. :class:`~jaxaero.flutter.systems.LinearModelSystem`) along the speeds ``U``
     (m/s, increasing), tracked branch by branch by maximum eigenvector correlation with the previous
-    speed (greedy assignment on the MAC matrix of eigenvectors whose velocity block is divided by |λ|)."""
+    speed (greedy assignment on the MAC matrix of eigenvectors whose velocity block is divided by |λ|).
+    ``.status`` of the result flags a system already unstable at ``U[0]`` (``unstable_at_u_min``).
+    Float64 required unless ``allow_float32``."""
+    check_float64("eigen_sweep", "eigen analysis", allow_float32=allow_float32)
+    return _eigen_sweep(system, U)
+
+
+@eqx.filter_jit
+def _eigen_sweep(system: eqx.Module, U) -> EigenSweep:
     U = jnp.asarray(U, dtype=float)
     n = system.n_modes
     A0 = system.state_matrix(U[0])
@@ -157,18 +215,24 @@ def eigen_sweep(system: eqx.Module, U) -> EigenSweep:
     _, (W, VV) = jax.lax.scan(step, (w0, V0), U[1:])
     W = jnp.concatenate([w0[None], W])
     VV = jnp.concatenate([V0[None], VV])
-    return EigenSweep(U, W, VV, n)
+    return EigenSweep(U, W, VV, n, still_air_unstable=_still_air(system))
 
 
-@eqx.filter_jit
-def pk_sweep(system: eqx.Module, U, n_iter: int = 6) -> EigenSweep:
+def pk_sweep(system: eqx.Module, U, n_iter: int = 6, *, allow_float32: bool = False) -> EigenSweep:
     """p-k analysis of a :class:`~jaxaero.flutter.systems.DerivativeSystem` along the speeds ``U``: for
     each structural mode branch, iterate λ = eig(A(U, K = B Im λ / U)) ``n_iter`` times (warm-started
     from the previous speed), choosing the eigenvalue with Im λ > 0 whose eigenvector best matches the
     branch's eigenvector at the previous speed.  Returns one branch per mode: in-wind frequency Im λ/2π
     and damping ratio −Re λ/|λ|.  A branch that becomes overdamped (no oscillatory root left, e.g. heave
     near static divergence) has no p-k solution; past that point it may lock onto a neighbouring
-    branch — read the diagram up to there."""
+    branch — read the diagram up to there.  ``.status`` of the result flags a system already unstable at
+    ``U[0]`` (``unstable_at_u_min``).  Float64 required unless ``allow_float32``."""
+    check_float64("pk_sweep", "p-k analysis", allow_float32=allow_float32)
+    return _pk_sweep(system, U, n_iter)
+
+
+@eqx.filter_jit
+def _pk_sweep(system: eqx.Module, U, n_iter: int) -> EigenSweep:
     U = jnp.asarray(U, dtype=float)
     n = system.n_modes
     B = system.B
@@ -198,7 +262,7 @@ def pk_sweep(system: eqx.Module, U, n_iter: int = 6) -> EigenSweep:
     _, (W, VV) = jax.lax.scan(step, (jnp.imag(w0), V0), U)
     K = reduced_frequency(jnp.imag(W), U[:, None], B)
     outside = (K < Kmin) | (K > Kmax)
-    return EigenSweep(U, W, VV, n, outside)
+    return EigenSweep(U, W, VV, n, outside, _still_air(system))
 
 
 @eqx.filter_jit
@@ -232,12 +296,15 @@ def pk_refine(system: eqx.Module, U, omega, vref, n_iter: int = 80, relax: float
     return jax.vmap(one, in_axes=(0, 1, 0), out_axes=(0, 1, 0))(jnp.asarray(omega), jnp.asarray(vref), floor)
 
 
-def mode_wise_sweep(system: eqx.Module, Us, cmbm: bool, n_iter: int = 8, coupled: bool = True) -> EigenSweep:
+def mode_wise_sweep(system: eqx.Module, Us, cmbm: bool, n_iter: int = 8, coupled: bool = True, *,
+                    allow_float32: bool = False) -> EigenSweep:
     """Eigenvalues (one branch per structural mode) of the MBM (``cmbm=False``: FDs at the still-air
     frequencies) or CMBM (``cmbm=True``: at the in-wind frequencies Im λ_j, iterated ``n_iter`` times at
     each speed, warm-started from the previous one) state matrix of a
     :class:`~jaxaero.flutter.systems.DerivativeSystem` (its ``mode_wise_state_matrix``) along the speeds
-    ``Us`` (m/s, increasing)."""
+    ``Us`` (m/s, increasing).  ``.status`` of the result flags a system already unstable at ``Us[0]``.
+    Float64 required unless ``allow_float32``."""
+    check_float64("mode_wise_sweep", "mode-wise (MBM/CMBM) analysis", allow_float32=allow_float32)
     n = system.n_modes
     w0, V0 = still_air_modes(system.structure)
     om_nat = jnp.imag(w0)
@@ -261,4 +328,4 @@ def mode_wise_sweep(system: eqx.Module, Us, cmbm: bool, n_iter: int = 8, coupled
         return (om, V), (lam, V)
 
     _, (W, VV) = jax.lax.scan(at_speed, (om_nat, V0), Us)
-    return EigenSweep(Us, W, VV, n)
+    return EigenSweep(Us, W, VV, n, still_air_unstable=_still_air(system))

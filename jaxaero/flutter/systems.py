@@ -38,6 +38,9 @@ divergence speed and status).
 ``extrapolation="error"`` would raise inside ``jit``; the flutter routines instead evaluate such a table
 with ``"clamp"`` (end values held) and flag ``RESULTS.k_out_of_range`` when K_cr is outside the table.
 Tables built with ``"clamp"`` or ``"linear"`` are used as given (``k_out_of_range`` is still reported).
+A table with the ``"quasi-steady"`` policy is used as given below its smallest K (the exact quasi-steady
+limits blended into the first knot, not out of range) and its static divergence speed is computed
+from the exact K → 0 limit, so it does not depend on where the table starts.
 """
 
 from __future__ import annotations
@@ -51,7 +54,7 @@ from jaxtyping import Array, Bool, Float
 
 from .._results import RESULTS, first_failure
 from .._roots import newton_root
-from ..aero._spline import cubic_spline_eval
+from .._validate import check_float64  # noqa: F401  (re-exported: the one float32 refusal)
 from ..aero.derivatives import AbstractFlutterDerivatives, TabulatedFlutterDerivatives
 from ..aero.rational import (
     RationalFunctionApproximation,
@@ -82,15 +85,6 @@ __all__ = [
     "shift_structure",
     "strip_tensor",
 ]
-
-
-def check_float64(where: str):
-    """ValueError unless float64 is enabled (eigen analysis and roots need it)."""
-    if jnp.zeros(()).dtype != jnp.float64:
-        raise ValueError(
-            f"{where}: flutter analysis needs float64; enable it with "
-            "jax.config.update('jax_enable_x64', True) before creating arrays"
-        )
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -152,37 +146,34 @@ class ShiftedFlutterDerivatives(AbstractFlutterDerivatives):
 
     def table_range(self):
         """(K_min, K_max) of the table behind ``base``."""
-        return _table_range(self.base)
+        return self.base.k_range()
 
+    def k_range(self):
+        return self.base.k_range()
 
-class _ClampedTable(AbstractFlutterDerivatives):
-    """A table read with held end values (the flutter routines' policy for ``"error"`` tables)."""
-
-    table: TabulatedFlutterDerivatives
-
-    def __call__(self, K):
-        t = self.table
-        return cubic_spline_eval(t.K, t.values, K, bc_type=t.bc_type, extrapolation="clamp", name="K")
+    def quasi_steady_limit(self):
+        """The base's K → 0 limit, shifted (the shift is real and K-independent, so it commutes with the
+        reduced form)."""
+        R = self.base.quasi_steady_limit()
+        if R is None:
+            return None
+        stiff, damp = fd_to_matrices(R)
+        Tq = jnp.eye(3).at[1, 2].set(self.offset_chords)
+        return matrices_to_fd(Tq.T @ stiff @ Tq, Tq.T @ damp @ Tq)
 
 
 def _safe_derivatives(fd: AbstractFlutterDerivatives) -> AbstractFlutterDerivatives:
-    """The documented out-of-range policy: an ``"error"`` table is evaluated with held end values."""
-    if isinstance(fd, TabulatedFlutterDerivatives) and fd.extrapolation == "error":
-        return _ClampedTable(fd)
-    if isinstance(fd, ShiftedFlutterDerivatives):
+    """The documented out-of-range policy: an ``"error"`` end of a table is evaluated with held end
+    values (the ``"quasi-steady"`` low-K policy is kept)."""
+    if isinstance(fd, (TabulatedFlutterDerivatives, ShiftedFlutterDerivatives)):
         return fd.with_held_ends()
     return fd
 
 
 def _table_range(fd):
-    """(K_min, K_max) of the table behind ``fd`` (or (0, inf) for analytic derivatives)."""
-    if isinstance(fd, _ClampedTable):
-        fd = fd.table
-    if isinstance(fd, ShiftedFlutterDerivatives):
-        return fd.table_range()
-    if isinstance(fd, TabulatedFlutterDerivatives):
-        return fd.K[0], fd.K[-1]
-    return jnp.asarray(0.0), jnp.asarray(jnp.inf)
+    """(K_min, K_max) where ``fd`` is defined by data or by a stated policy ((0, inf) for analytic
+    derivatives, K_min = 0 for a table with the ``"quasi-steady"`` policy)."""
+    return fd.k_range()
 
 
 def shift_structure(structure: AbstractStructure, offset: float) -> MatrixStructure:
@@ -592,12 +583,20 @@ class DerivativeSystem(AbstractFlutterSystem):
         return (Kc < Kmin) | (Kc > Kmax)
 
     def static_stiffness_slope(self):
-        """Modal aerodynamic stiffness per U² at K → 0 (read at the table's smallest K, or K = 1e-4)."""
-        Kmin, _ = self.k_range()
-        K0 = jnp.maximum(Kmin, 1e-4)
-        stiff, _ = fd_to_matrices(_safe_derivatives(self.derivatives)(K0))
+        """Modal aerodynamic stiffness per U² at K → 0: the exact limit ``lim K² S_FD`` where the
+        derivatives know it (:meth:`~jaxaero.aero.derivatives.AbstractFlutterDerivatives.quasi_steady_limit`:
+        quasi-steady FDs, tables with the ``"quasi-steady"`` policy — then independent of where the table
+        starts), else read at the table's smallest K (or K = 1e-4 for analytic derivatives)."""
         S, T = _scale_matrices(self.B)
-        sec = 0.5 * self.rho * K0**2 * S[:, None] * stiff * T[None, :]
+        R = self.derivatives.quasi_steady_limit()
+        if R is not None:
+            stiff, _ = fd_to_matrices(R)
+            sec = 0.5 * self.rho * S[:, None] * stiff * T[None, :]
+        else:
+            Kmin, _ = self.k_range()
+            K0 = jnp.maximum(Kmin, 1e-4)
+            stiff, _ = fd_to_matrices(_safe_derivatives(self.derivatives)(K0))
+            sec = 0.5 * self.rho * K0**2 * S[:, None] * stiff * T[None, :]
         return modal_matrix(strip_tensor(self.structure), sec)
 
     def divergence(self, U_max, sweep: EigenSweep | None = None):

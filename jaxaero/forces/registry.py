@@ -105,6 +105,7 @@ class ModelContext:
         """Reduced frequencies K = Bω/U spanned by the flutter derivatives: a table's K knots, else
         (analytic FDs) 60 log-spaced points in :data:`FLAT_PLATE_K`.  Used for RFA and MQS fits."""
         fd = self.flutter_derivatives
+        fd = getattr(fd, "base", fd)  # a table moved to another reference axis keeps its knots
         if isinstance(fd, TabulatedFlutterDerivatives):
             return np.asarray(fd.K, dtype=float)
         return np.geomspace(*FLAT_PLATE_K, 60)

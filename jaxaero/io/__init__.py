@@ -36,7 +36,11 @@ use.
         ``mode_shapes = [[y, z, θ], ...]`` (one triple per mode, a single node of strip length
         ``span``, default 1 m) or ``mode_shapes_file = "modes.csv"`` with columns
         ``x, y1, z1, theta1, y2, z2, theta2, ...`` (x = node span coordinate in m, strictly increasing;
-        strip weights by the trapezoid rule, :func:`jaxaero.structure.span_model`).
+        strip weights by the trapezoid rule, :func:`jaxaero.structure.span_model`).  The CSV may carry
+        only the non-zero DOF columns of each mode (absent columns are zero; each mode needs one).
+        Instead of ``modal_mass``: ``mass_per_length`` m (kg/m, on y and z) and/or
+        ``inertia_per_length`` I (kg·m²/m) — the modal masses are then computed from the shapes,
+        M_i = m∫(φ_y² + φ_z²)dx + I∫φ_θ²dx (the structure's strip weights).
     ``"matrix"``: full generalised matrices (:class:`jaxaero.structure.MatrixStructure`).  ``mass``,
         ``damping``, ``stiffness`` (n × n lists of lists), ``mode_shapes = [[y, z, θ], ...]`` (one per
         generalised coordinate, single node), ``span`` (default 1).
@@ -45,8 +49,15 @@ use.
         (kg·m²/m about the mass centre), ``frequency_z_hz``, ``frequency_theta_hz``, ``damping_ratio``
         (scalar or [ζ_z, ζ_θ]), ``offset`` (m, default 0), ``span`` (default 1).
 
-``[aero.static]`` (required) — static coefficients C_D, C_L, C_M (forces over ½ρU²B, moment over
-½ρU²B²); ``kind`` is one of:
+    Every kind also takes ``mode_names`` (one unique string per mode, e.g. ``["VS1", "TS1"]``; default
+    ``y``/``z``/``theta`` for sections, ``mode1``, ``mode2``, … otherwise): the names results report
+    the modes by, in case order (``jaxaero flutter --json``: ``mode_names``, ``in_wind_modes``), and
+    ``elastic_axis`` (m downstream of mid-chord): where the structure's rotation axis is, used to
+    place aerodynamic data given about another axis (``reference_axis`` below).
+
+``[aero.static]`` (required, except in a case with ``[aero.flutter_derivatives]`` and no ``[model]``,
+which runs p-k flutter only) — static coefficients C_D, C_L, C_M (forces over ½ρU²B, moment over
+½ρU²B²); ``reference_axis`` (below); ``kind`` is one of:
 
     ``"table"``: ``file`` = CSV with columns ``alpha_deg, CD, CL, CM`` (alpha strictly increasing),
         C² cubic spline (:class:`jaxaero.aero.static.TabulatedStaticCoefficients`);
@@ -57,14 +68,31 @@ use.
     ``"linear"``: ``values = [CD, CL, CM]`` at ``alpha0_deg`` (default 0; the linearisation angle, not
         the deck incidence), ``slopes = [CD', CL', CM']`` per rad.
 
-``[aero.flutter_derivatives]`` (optional) — ``kind`` is ``"flat-plate"`` (Theodorsen, no other keys)
+``[aero.flutter_derivatives]`` (optional) — ``kind`` is ``"flat-plate"`` (Theodorsen, about mid-chord),
+``"quasi-steady"`` (the exact quasi-steady FDs from ``[aero.static]`` at ``alpha0_deg``, their slopes
+and ``aero_centre = [m_D, m_L, m_M]`` (default: ``[model] aero_centre``), no tabulation:
+:class:`jaxaero.aero.derivatives.QuasiSteadyFlutterDerivatives`; about the static coefficients' axis)
 or ``"table"``: ``file`` = CSV with column ``x`` and the 18 names of
 :func:`jaxaero.conventions.fd_names` for the ``convention`` (``P1*..P6*, H1*..H6*, A1*..A6*`` for
 ``"scanlan-up"`` and ``"simiu-scanlan"``; ``p1*.., h1*.., a1*..`` for ``"zasso"``); ``convention``
 (required: ``"scanlan-up"``, ``"simiu-scanlan"`` or ``"zasso"``); ``x`` = ``"K"`` (K = Bω/U) or
-``"vstar"`` (V* = U/(fB)); default ``"vstar"`` for zasso, ``"K"`` otherwise; the x column must be
-strictly increasing; ``extrapolation``, ``bc_type`` as above.  Values are converted exactly to the
-canonical scanlan-up convention on read.
+``"vstar"`` (V* = U/(fB)); default ``"vstar"`` for zasso, ``"K"`` otherwise; the x column may be
+increasing or decreasing (rows are sorted; a repeated value is an error naming file and value);
+``bc_type`` as above; ``extrapolation`` = ``"error"`` (default) | ``"clamp"`` | ``"linear"`` |
+``"quasi-steady"``: below the table's smallest K the exact quasi-steady limits (from ``[aero.static]``
+and ``aero_centre``, default ``[model] aero_centre``, else the table's own centres at its first knot,
+K17 eq. 11), blended continuously into the first knot, with ``extrapolation_high`` (``"error"`` |
+``"clamp"`` | ``"linear"``) above the largest K; the same policy serves flutter, static divergence
+(from the exact K → 0 limit, independent of where the table starts) and buffeting.  Values are
+converted exactly to the canonical scanlan-up convention on read.
+
+``reference_axis`` (``[aero.static]``, ``[aero.flutter_derivatives]`` flat-plate and table): the axis
+the data are given about — ``"elastic-axis"`` (the structure's rotation axis; the default),
+``"mid-chord"`` or a number (m downstream of mid-chord); the last two need ``[structure]
+elastic_axis``.  The data are moved exactly to the rotation axis (FDs:
+:class:`jaxaero.flutter.ShiftedFlutterDerivatives`; static coefficients: C_M + ē C_L, ē = (x_EA −
+x_ref)/B).  An eccentric section (a typical section's ``offset`` ≠ 0 or an ``elastic_axis`` off
+mid-chord) without a stated ``reference_axis`` loads with a ``UserWarning``.
 
 ``[model]`` (optional) — ``name``: a model of the force-model registry
 (:mod:`jaxaero.forces.registry`; ``jaxaero.forces.registry.names()``) that is not built per mean speed:
@@ -92,9 +120,17 @@ time (``jaxaero simulate --model``), not in the file.
         ``u, v, w`` (m/s; missing components are zero), linearly interpolated; runs longer than the
         record are errors.
 
+``[turbulence]``, ``[aero.admittance]``, ``[aero.self_excited]`` (optional; read by ``jaxaero buffet``) —
+the turbulent wind (mean speed(s); spectrum kind, intensity, length scale and coherence decay per component
+u, v, w; zero intensity for unused components), the aerodynamic admittance (``unit``, ``sears``,
+``davenport`` = D as |χ|², ``davenport-amplitude``/``iabse`` = D on the amplitudes, or a ``table`` of
+complex χ per force and component with its convention) and the self-excited forces of the frequency-domain
+analysis (``model``, ``fd``, ``none``): documented key by key in :mod:`jaxaero.io.turbulence`.  A modal
+structure read from ``mode_shapes_file`` keeps the CSV's ``x`` as ``Case.node_coordinates`` (span models).
+
 ``[simulation]`` (optional) — ``dt`` time step (s, > 0), ``duration`` (s, > 0), ``initial_eta`` (one
 value per generalised coordinate, default 0), ``save_every`` (int ≥ 1, default 1).  The number of steps
-is ``round(duration/dt)``, raised to a multiple of ``save_every``.
+is ``round(duration/dt)``, shortened to a multiple of ``save_every`` (with a warning; never lengthened).
 
 CSV files
 =========

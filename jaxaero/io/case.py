@@ -11,11 +11,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import pathlib
+import warnings
 from typing import Any
 
 import numpy as np
-
-from identification.rational import fit_flutter_derivatives
 
 from ..forces.registry import ModelContext
 from ..simulate import simulate
@@ -88,7 +87,9 @@ class Case:
     ``model_name`` (a registered force-model name, :func:`jaxaero.forces.registry.names`: "ST" | "LST" |
     "QS" | "LQS" | "LU" | …); ``aero_centre`` (m_D, m_L, m_M) in chords;
     ``wind_spec`` (:class:`WindSpec` or None); ``simulation`` (:class:`SimulationSpec` or None);
-    ``path`` (the TOML file); ``n_lags`` (lag poles of the LU model's RFA, default 3).
+    ``path`` (the TOML file); ``n_lags`` (lag poles of the LU model's RFA, default 3); ``mode_names``
+    (the structure's modes in case order, :attr:`modes`).  ``static_coefficients`` may be None for a case
+    with flutter derivatives only (p-k flutter); its force models then raise a ``ValueError``.
     """
 
     name: str
@@ -106,7 +107,23 @@ class Case:
     simulation: SimulationSpec | None
     path: pathlib.Path | None
     n_lags: int = LU_DEFAULT_LAGS
+    # the modes' names in case order ([structure] mode_names; default y/z/theta, mode1, mode2, …)
+    mode_names: tuple = ()
+    # buffeting sections (jaxaero.io.turbulence): [turbulence], [aero.admittance], [aero.self_excited],
+    # and the span coordinates (m) of a modal structure read from mode_shapes_file (None otherwise)
+    turbulence: Any = None
+    admittance: Any = None
+    self_excited: str | None = None
+    node_coordinates: Any = None
     _cache: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def modes(self) -> tuple[str, ...]:
+        """Names of the structure's modes in case order ([structure] mode_names, else ``mode1``, …)."""
+        n = self.structure.n_modes
+        if len(self.mode_names) == n:
+            return tuple(self.mode_names)
+        return tuple(f"mode{i + 1}" for i in range(n))
 
     @property
     def alpha0_deg(self) -> float:
@@ -121,6 +138,20 @@ class Case:
     def where(self) -> str:
         """Prefix of this case's error messages: the file name, or ``case 'name'``."""
         return self.path.name if self.path is not None else f"case {self.name!r}"
+
+    def check_fd_range(self, f_hz, U) -> None:
+        """Raise the flutter-derivative table's out-of-range ``ValueError`` — naming the file, the K reached
+        and the policies available — when the reduced frequencies K = 2πfB/U of the frequencies ``f_hz``
+        (Hz) at the mean speeds ``U`` (m/s) leave the range the table's ``extrapolation`` allows.  For
+        the commands to call before a traced run (inside ``jit`` the table can only stop the run with a
+        message that cannot name the K).  No-op for analytic FDs or a case without FDs."""
+        fd = self.flutter_derivatives
+        fd = getattr(fd, "base", fd)  # a table moved to another axis (ShiftedFlutterDerivatives)
+        if fd is None or not hasattr(fd, "check_K"):
+            return
+        f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+        u = np.atleast_1d(np.asarray(U, dtype=float))
+        fd.check_K(2 * math.pi * f[None, :] * self.B / u[:, None], what="K = 2πfB/U")
 
     def model_context(self, U: float | None = None) -> ModelContext:
         """The :class:`jaxaero.forces.registry.ModelContext` of this case at mean speed ``U`` (default:
@@ -149,6 +180,10 @@ class Case:
           only, so they are returned as :class:`jaxaero.forces.base.SumOfForces` with the LST static and
           buffeting forces (as in K17).
         """
+        if self.static_coefficients is None:
+            raise ValueError(f"{self.where}: the {(name or self.model_name).upper()} force model needs static "
+                             "coefficients: add an [aero.static] section (this case has flutter derivatives only: "
+                             "p-k flutter runs on them)")
         return force_model(self, name, U)
 
     def rfa_K(self) -> np.ndarray:
@@ -172,6 +207,10 @@ class Case:
         if key not in self._cache:
             K = self.rfa_K()
             fd = np.asarray(self.flutter_derivatives(K), dtype=float)
+            # imported here: the identification package (SciPy statistics, the fits) is needed only by
+            # the cases that fit an RFA, and importing it costs every other command ~1 s of start-up
+            from identification.rational import fit_flutter_derivatives
+
             self._cache[key] = fit_flutter_derivatives(K, fd, int(n_lags), **kwargs)
         return self._cache[key]
 
@@ -185,7 +224,8 @@ class Case:
         return self.wind_spec.build(U)
 
     def n_steps(self, duration=None, dt=None, save_every=None) -> tuple[int, float, int]:
-        """(n_steps, dt, save_every) for a run: round(duration/dt) raised to a multiple of save_every."""
+        """(n_steps, dt, save_every) for a run: round(duration/dt), shortened to a multiple of save_every
+        (with a ``UserWarning`` saying so; never lengthened)."""
         sim = self.simulation
         dt = dt if dt is not None else (sim.dt if sim else None)
         duration = duration if duration is not None else (sim.duration if sim else None)
@@ -198,8 +238,19 @@ class Case:
             raise ValueError(f"duration must be > 0 (s), got {duration!r}")
         if not isinstance(save_every, int) or save_every < 1:
             raise ValueError(f"save_every must be an int >= 1, got {save_every!r}")
-        n = max(1, int(round(float(duration) / float(dt))))
-        n = -(-n // save_every) * save_every
+        ratio = float(duration) / float(dt)
+        if not ratio <= 2**31 - 1:  # jaxaero.simulate.MAX_STEPS
+            raise ValueError(f"duration = {duration!r} s / dt = {dt!r} s = {ratio:.3g} steps: more than the "
+                             f"{2**31 - 1} steps of one run; raise dt or shorten the run")
+        n = max(1, int(round(ratio)))
+        if n % save_every:  # never lengthen the run: shorten it to the last multiple, and say so
+            if save_every > n:
+                raise ValueError(f"save_every = {save_every} is longer than the whole run ({n} steps of {dt!r} s)")
+            m = n - n % save_every
+            warnings.warn(f"case {self.name!r}: save_every = {save_every} does not divide the {n} steps of the run: "
+                          f"running {m} steps ({m * float(dt):g} s instead of {n * float(dt):g} s)",
+                          UserWarning, stacklevel=3)
+            n = m
         return n, float(dt), save_every
 
     def run(self, model=None, U=None, duration=None, dt=None, save_every=None, eta0=None, **kwargs):

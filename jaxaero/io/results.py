@@ -74,13 +74,19 @@ def read_result_csv(path) -> dict[str, np.ndarray]:
 
 def result_summary(result, node: int = 0) -> dict:
     """Status and statistics of ``node`` (default 0): ``{"status", "status_code", "status_message",
-    "rms": {y, z, theta}, "max": {y, z, theta}, "n_saved"}``; ``status`` is the
-    :class:`~jaxaero._results.RESULTS` name (``"successful"``, ``"diverged"``, …); rms = sqrt(mean(x²))
-    and max = max |x| over the saved samples (m, m, rad)."""
+    "rms": {y, z, theta}, "max": {y, z, theta}, "n_saved", "n_valid", "diverged_step"}``; ``status`` is
+    the :class:`~jaxaero._results.RESULTS` name (``"successful"``, ``"diverged"``, …); rms = sqrt(mean(x²))
+    and max = max |x| (m, m, rad) over the ``n_valid`` samples saved before a failure (all of them for
+    a successful run; the frozen tail of a diverged run is excluded); ``diverged_step`` the step of the
+    failure (−1 if none)."""
     q = np.asarray(result.q, dtype=float)[:, node, :]
+    n_valid = int(getattr(result, "n_valid", q.shape[0]))
+    qv = q[: max(n_valid, 1)]
     return {
         **status_fields(result.status),
-        "rms": {k: float(np.sqrt(np.mean(q[:, i] ** 2))) for i, k in enumerate(RESULT_QUANTITIES)},
-        "max": {k: float(np.max(np.abs(q[:, i]))) for i, k in enumerate(RESULT_QUANTITIES)},
+        "rms": {k: float(np.sqrt(np.mean(qv[:, i] ** 2))) for i, k in enumerate(RESULT_QUANTITIES)},
+        "max": {k: float(np.max(np.abs(qv[:, i]))) for i, k in enumerate(RESULT_QUANTITIES)},
         "n_saved": int(q.shape[0]),
+        "n_valid": n_valid,
+        "diverged_step": int(getattr(result, "diverged_step", -1)),
     }

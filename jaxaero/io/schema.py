@@ -8,19 +8,26 @@ and rejects unknown keys (typos are caught).  :func:`wrap` prefixes a library co
 
 from __future__ import annotations
 
+import difflib
 import math
 
 import numpy as np
 
-__all__ = ["Section", "wrap", "TOP_LEVEL", "STRUCTURE_KINDS", "STATIC_KINDS", "FD_KINDS", "WIND_KINDS"]
+__all__ = ["Section", "wrap", "did_you_mean", "TOP_LEVEL", "STRUCTURE_KINDS", "STATIC_KINDS", "FD_KINDS", "WIND_KINDS"]
 
 STRUCTURE_KINDS = ("section", "modal", "matrix", "typical-section")
 STATIC_KINDS = ("table", "polynomial", "linear")
-FD_KINDS = ("flat-plate", "table")
+FD_KINDS = ("flat-plate", "table", "quasi-steady")
 WIND_KINDS = ("steady", "harmonic", "timeseries")
-TOP_LEVEL = ("case", "deck", "structure", "aero", "model", "wind", "simulation")
+TOP_LEVEL = ("case", "deck", "structure", "aero", "model", "wind", "simulation", "turbulence", "reliability")
 
 _REQUIRED = object()
+
+
+def did_you_mean(key, candidates) -> str:
+    """``" (did you mean 'x'?)"`` for the closest of ``candidates`` to a mistyped ``key`` (difflib), or ""."""
+    close = difflib.get_close_matches(str(key), [str(c) for c in candidates], n=1, cutoff=0.75)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def fmt(value) -> str:
@@ -56,11 +63,15 @@ class Section:
         self.has(key)
         if key not in self.table:
             if default is _REQUIRED:
+                typo = difflib.get_close_matches(key, [k for k in self.table if isinstance(k, str)], n=1, cutoff=0.75)
+                if typo:  # a misspelt required key: report the unknown key with the suggestion
+                    raise ValueError(f"{self.file}: [{self.name}] {typo[0]} = {fmt(self.table[typo[0]])}: unknown key "
+                                     f"(did you mean {key!r}?); the required field {key} is missing")
                 raise ValueError(f"{self.file}: [{self.name}] {key}: required field is missing")
             return default
         return self.table[key]
 
-    def string(self, key, default=_REQUIRED, choices=None) -> str:
+    def string(self, key, default=_REQUIRED, choices=None) -> str | None:  # None: a None default
         v = self.raw(key, default)
         if v is default and default is not _REQUIRED:
             return v
@@ -70,7 +81,7 @@ class Section:
             self.fail(key, v, f"unknown value; valid: {', '.join(map(repr, choices))}")
         return v
 
-    def number(self, key, default=_REQUIRED, positive=False, nonneg=False) -> float:
+    def number(self, key, default=_REQUIRED, positive=False, nonneg=False) -> float | None:
         v = self.raw(key, default)
         if v is default and default is not _REQUIRED:
             return v
@@ -80,7 +91,7 @@ class Section:
         self._check_values(key, v, [v], positive, nonneg)
         return v
 
-    def integer(self, key, default=_REQUIRED, minimum=None) -> int:
+    def integer(self, key, default=_REQUIRED, minimum=None) -> int | None:
         v = self.raw(key, default)
         if v is default and default is not _REQUIRED:
             return v
@@ -138,7 +149,7 @@ class Section:
         if unknown:
             raise ValueError(
                 f"{self.file}: [{self.name}] {unknown[0]} = {fmt(self.table[unknown[0]])}: unknown key"
-                f"{context}; valid keys here: {', '.join(self.known)}"
+                f"{did_you_mean(unknown[0], self.known)}{context}; valid keys here: {', '.join(self.known)}"
             )
 
 

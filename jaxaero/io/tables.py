@@ -2,7 +2,8 @@
 
 * static coefficients: columns ``alpha_deg, CD, CL, CM`` (α strictly increasing, in degrees in the
   file, radians in the library) ↔ :class:`jaxaero.aero.static.TabulatedStaticCoefficients`;
-* flutter derivatives: column ``x`` (K = Bω/U or V* = U/(fB)) and the 18 names of
+* flutter derivatives: column ``x`` (K = Bω/U or V* = U/(fB)), in increasing or decreasing order (rows
+  are sorted on read; a repeated value is an error naming the file and the value), and the 18 names of
   :func:`jaxaero.conventions.fd_names` for the file's convention ↔
   :class:`jaxaero.aero.derivatives.TabulatedFlutterDerivatives` (converted exactly to scanlan-up on read).
 """
@@ -51,22 +52,34 @@ def write_static_csv(path, alpha_deg, values, comment: str | None = None) -> Non
 
 
 def read_flutter_derivatives_csv(path, convention, x_kind=None, extrapolation="error", bc_type="not-a-knot",
-                                 origin=""):
+                                 origin="", quasi_steady=None, extrapolation_high=None):
     """Flutter derivatives from a CSV with column ``x`` and the 18 ``fd_names(convention)`` columns →
-    :class:`jaxaero.aero.derivatives.TabulatedFlutterDerivatives` (converted exactly to scanlan-up)."""
+    :class:`jaxaero.aero.derivatives.TabulatedFlutterDerivatives` (converted exactly to scanlan-up; rows
+    in any order of ``x``, sorted by K; duplicates rejected).  ``quasi_steady`` and
+    ``extrapolation_high``: for ``extrapolation="quasi-steady"``.  The table's ``source`` (prefix of its
+    out-of-range errors) is the file name and ``origin``."""
     names = fd_names(convention)
     cols = read_csv_columns(path, ["x", *names], origin=origin)
     where = label(path, origin)
     if cols["x"].size < 2:
         raise ValueError(f"{where}: column 'x' needs at least 2 rows, got {cols['x'].size}")
-    check_increasing(where, "x", cols["x"])
+    x = cols["x"]
+    order = np.argsort(x, kind="stable")
+    dup = np.flatnonzero(np.diff(x[order]) == 0)
+    if dup.size:
+        v = x[order][dup[0]]
+        rows = [str(int(r) + 1) for r in np.flatnonzero(x == v)]
+        raise ValueError(f"{where}: column 'x': value {float(v)!r} appears more than once (data rows "
+                         f"{', '.join(rows)}); each K or V* must be tabulated once")
     values = np.stack([cols[n] for n in names], axis=-1).reshape(-1, 3, 6)
     try:
         return TabulatedFlutterDerivatives.from_table(
-            cols["x"], values, convention, x_kind=x_kind, extrapolation=extrapolation, bc_type=bc_type
+            x, values, convention, x_kind=x_kind, extrapolation=extrapolation, bc_type=bc_type,
+            quasi_steady=quasi_steady, extrapolation_high=extrapolation_high, source=where,
         )
     except ValueError as e:
-        raise ValueError(f"{where}: {e}") from None
+        msg = str(e)
+        raise ValueError(msg if msg.startswith(where) else f"{where}: {msg}") from None
 
 
 def write_flutter_derivatives_csv(path, x, values, convention="scanlan-up", comment: str | None = None) -> None:

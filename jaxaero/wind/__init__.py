@@ -4,7 +4,8 @@ and coherence, multi-point stochastic fields (spectral representation) and LF/HF
 Every wind plugs into the same :class:`AbstractWind` interface: it defines ``components(t)`` and its
 ``evaluate(t)`` returns a :class:`~jaxaero.kinematics.WindSample` with the exact rates (u̇, v̇, ẇ) by
 forward-mode AD in t.  Stochastic fields are generated as :class:`TimeSeriesWind` records by
-:class:`SpectralRepresentation`, band-split records by :func:`split_wind`, so they carry rates too.
+:class:`SpectralRepresentation`, band-split records by :func:`split_wind`, so they carry rates too;
+:class:`StreamingTurbulence` generates the same kind of field block by block inside an ensemble's scan.
 """
 
 from .coherence import (
@@ -21,6 +22,7 @@ from .filters import band_split, cutoff_from_reduced_velocity, lowpass_transfer,
 from .spectra import (
     C22_TABLE1,
     AbstractSpectrum,
+    ComponentSpectra,
     KaimalSpectrum,
     N400Spectrum,
     VonKarmanSpectrum,
@@ -31,6 +33,7 @@ from .spectra import (
     von_karman_psd_hz,
 )
 from .stochastic import SpectralRepresentation, factorise_psd_matrix
+from .streaming import StreamingTurbulence
 
 __all__ = [
     "AbstractWind",
@@ -41,6 +44,7 @@ __all__ = [
     "VonKarmanSpectrum",
     "KaimalSpectrum",
     "N400Spectrum",
+    "ComponentSpectra",
     "C22_TABLE1",
     "von_karman_psd_hz",
     "kaimal_psd_hz",
@@ -55,6 +59,7 @@ __all__ = [
     "coherence_matrix",
     "node_positions",
     "SpectralRepresentation",
+    "StreamingTurbulence",
     "factorise_psd_matrix",
     "band_split",
     "split_wind",

@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .._validate import check_positive, check_shape, is_concrete
+from .._validate import check_nonnegative, check_positive, check_shape, is_concrete
 
 COMPONENTS = ("u", "v", "w")
 
@@ -50,6 +50,7 @@ __all__ = [
     "VonKarmanSpectrum",
     "KaimalSpectrum",
     "N400Spectrum",
+    "ComponentSpectra",
     "von_karman_psd_hz",
     "kaimal_psd_hz",
     "n400_psd_hz",
@@ -204,7 +205,10 @@ def _check_spectrum_fields(obj, where, names):
     for name in names:
         value = getattr(obj, name)
         check_shape(name, value, (3,), where)
-        check_positive(name, value, where)
+        if name == "intensity":  # a zero intensity switches an unused component off (σ = 0, S = 0)
+            check_nonnegative(name, value, where)
+        else:
+            check_positive(name, value, where)
 
 
 class VonKarmanSpectrum(AbstractSpectrum):
@@ -302,6 +306,28 @@ class KaimalSpectrum(AbstractSpectrum):
             axis=-1,
         )
         return jnp.broadcast_to(self.variance(U), g.shape) * g * self.height / U
+
+
+class ComponentSpectra(AbstractSpectrum):
+    """Spectra of different kinds per component: component i ∈ (u, v, w) of ``spectra[i]``
+    (e.g. von Kármán u and w with a Kaimal v).  ``intensity`` is (spectra[0].I_u, spectra[1].I_v,
+    spectra[2].I_w); one-sided in Hz like its members."""
+
+    spectra: tuple
+
+    def __init__(self, spectra):
+        self.spectra = tuple(spectra)
+
+    def __check_init__(self):
+        if len(self.spectra) != 3 or not all(isinstance(s, AbstractSpectrum) for s in self.spectra):
+            raise ValueError("ComponentSpectra.spectra: expected three AbstractSpectrum objects (u, v, w)")
+
+    @property
+    def intensity(self):
+        return jnp.stack([jnp.asarray(s.intensity)[i] for i, s in enumerate(self.spectra)])
+
+    def one_sided_psd_hz(self, f, U):
+        return jnp.stack([s.one_sided_psd_hz(f, U)[..., i] for i, s in enumerate(self.spectra)], axis=-1)
 
 
 #: C22 Table 1: wind-simulation parameters of the Bjørnafjord case (Z = 14.5 m).  ``decay[i][j]`` is

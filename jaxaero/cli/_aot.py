@@ -1,0 +1,129 @@
+"""Ahead-of-time programs for the CLI: trace an analysis once, keep it, call it on later runs.
+
+JAX's persistent compilation cache (turned on by :func:`jaxaero.cli.main`) removes XLA compilation
+from a repeated command, but every run still *traces* and lowers its programs — for the flutter solve of
+``jaxaero flutter`` about as long as the rest of the start-up.  :func:`exported_call` removes that too:
+the first run exports the jitted function with :mod:`jax.export` (StableHLO, JAX's own versioned
+serialisation — no pickle) into the cache directory; later runs deserialise it and call it, and XLA
+compilation of the deserialised module is again a hit of the persistent compilation cache.
+
+An entry is keyed by everything the program depends on: a tag, the static part of the arguments (the
+pytree structure with every non-array leaf and static field, as equinox's ``filter_jit`` sees it), the
+shapes and dtypes of the array leaves, the options, JAX's precision and promotion settings, the
+jax/jaxlib versions and backend, and a hash of the source of the ``jaxaero`` package (an edited
+library never reuses a stale program).  A structure whose printed form is not faithful (e.g. an object
+printed with its memory address) only misses the cache.  Anything unexpected while reading or writing
+an entry falls back to the ordinary traced call.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import pathlib
+import tempfile
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["exported_call", "flutter_speed"]
+
+
+@functools.lru_cache(maxsize=1)
+def _source_hash() -> str:
+    """sha256 of every ``.py`` file of the jaxaero package (names and contents)."""
+    root = pathlib.Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def _directory() -> pathlib.Path | None:
+    """Where the exported programs live: next to the compilation cache; None when it is off."""
+    cache = jax.config.jax_compilation_cache_dir
+    return None if not cache else pathlib.Path(cache) / "exported"
+
+
+def _key(tag: str, static, treedef, leaves, options) -> str:
+    sig = [(tuple(leaf.shape), str(leaf.dtype)) for leaf in leaves]
+    settings = (jax.config.jax_enable_x64, jax.config.jax_numpy_rank_promotion,
+                jax.config.jax_numpy_dtype_promotion, jax.default_backend(), jax.__version__,
+                __import__("jaxlib").__version__)
+    static_leaves, static_def = jax.tree_util.tree_flatten(static)
+    text = repr((tag, str(static_def), [repr(v) for v in static_leaves], str(treedef), sig, repr(options), settings,
+                 _source_hash()))
+    return hashlib.sha256(text.encode()).hexdigest()[:40]
+
+
+def _write(path: pathlib.Path, exported) -> None:
+    """Keep ``exported`` at ``path``, atomically (a concurrent run never reads half a file); a failure
+    (read-only cache, serialisation unavailable) only means the next run traces again."""
+    tmp = None
+    try:
+        data = exported.serialize()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+        tmp = None
+    except (OSError, ImportError):
+        pass
+    finally:
+        if tmp is not None:
+            pathlib.Path(tmp).unlink(missing_ok=True)
+
+
+def exported_call(tag: str, fn, args, options=()):
+    """``fn(args)`` through a kept ahead-of-time program (module docstring).
+
+    ``fn(args)`` must return a tuple of arrays; ``args`` is any pytree (equinox modules included): its
+    array leaves are the program's inputs, everything else is baked into the program (and the key).
+    ``options`` (hashable by ``repr``) must hold every other value ``fn`` closes over.
+    """
+    dyn, static = eqx.partition(args, eqx.is_array)
+    leaves, treedef = jax.tree_util.tree_flatten(dyn)
+
+    def kept_program(*xs):
+        return tuple(fn(eqx.combine(jax.tree_util.tree_unflatten(treedef, xs), static)))
+
+    directory = _directory()
+    if directory is None:
+        return jax.jit(kept_program)(*leaves)
+    path = directory / f"{tag}-{_key(tag, static, treedef, leaves, options)}.jaxexport"
+    exported = None
+    if path.exists():
+        try:
+            exported = jax.export.deserialize(bytearray(path.read_bytes()))
+        except Exception:  # a damaged or foreign entry: export afresh
+            exported = None
+    if exported is None:
+        shapes = [jax.ShapeDtypeStruct(leaf.shape, leaf.dtype) for leaf in leaves]
+        exported = jax.export.export(jax.jit(kept_program))(*shapes)
+        _write(path, exported)
+    return exported.call(*leaves)
+
+
+def flutter_speed(system, U_max, *, n_sweep: int):
+    """:func:`jaxaero.flutter.flutter_speed` (default options) through :func:`exported_call`."""
+    from .. import flutter as fl
+    from .._results import RESULTS
+    from .._validate import traced_violations_as_nan
+
+    def solve(args):
+        s, u = args
+        r = fl.flutter_speed(s, u, n_sweep=n_sweep)
+        return r.U_cr, r.omega_cr, r.mode, r.branch, r.U_divergence, r.status._value, r.B
+
+    # the arguments are checked as flutter_speed checks them, before any program is looked up
+    fl.roots._check_sweep_arguments("flutter_speed", U_max, None, n_sweep)
+    with traced_violations_as_nan():
+        U_cr, om, mode, branch, Ud, code, B = exported_call(
+            "flutter_speed", solve, (system, jnp.asarray(U_max, dtype=float)), options=(n_sweep,))
+    status = eqx.tree_at(lambda item: item._value, RESULTS.successful, jnp.asarray(np.asarray(code)))
+    return fl.FlutterResult(U_cr=U_cr, omega_cr=om, mode=mode, branch=branch, U_divergence=Ud, status=status, B=B)

@@ -1,0 +1,267 @@
+"""``jaxaero reliability [CASE] --wind … [--random …] [--samples N] [--is-samples N] [--json]``.
+
+Probability of flutter P_f = P(U_cr < U_wind) of a case with random structural parameters and a random
+extreme wind (:mod:`jaxaero.reliability`): FORM (β, design point, importance factors α_i²), SORM
+(Breitung, Tvedt; exact Hessian), vmapped Monte Carlo (``--samples``, Wilson 95 % interval, every
+sample's flutter status counted) and importance sampling around the design point (``--is-samples``).
+The flutter system is the case's flutter-derivative system (p-k / flutter determinant).
+
+Random inputs, from flags or from a ``[reliability]`` section of the case file (flags win):
+
+* ``--wind gumbel:MEAN,STD`` (m/s; Gumbel of the 10-min mean over the reference period), also
+  ``normal:…``, ``lognormal:MEAN,STD``, ``weibull:SCALE,SHAPE``; or ``--wind-return U_T`` with
+  ``--return-period T`` (years, default 50), ``--cov`` (annual maxima, default 0.12) and ``--years``
+  (reference period, default 50): :func:`jaxaero.reliability.extreme_wind`;
+* ``--random NAME=DIST:P1,P2@TARGET`` (repeatable), e.g. ``f_t=normal:0.278,0.008@structure.frequency_hz[1]``
+  (Hz) or ``m=lognormal:1,0.05@structure.modal_mass*`` (a random factor); TARGET paths as in
+  :class:`jaxaero.reliability.FlutterLimitState`.  Without any ``--random`` (and no section), every
+  natural frequency is Normal with a 2 % coefficient of variation.
+
+TOML::
+
+    [reliability]
+    wind = { distribution = "gumbel", mean = 45.0, std = 5.0 }
+    # or: wind = { U_return = 40.0, T_return = 50.0, cov = 0.12, years = 50.0 }
+    samples = 10000
+    correlation = [[1.0, 0.3], [0.3, 1.0]]                       # optional, normal scores, in the order below
+    [reliability.random.f_t]
+    distribution = "normal"
+    mean = 0.278
+    std = 0.008
+    units = "Hz"
+    target = "structure.frequency_hz[1]"
+
+``--json`` prints ``{"form": {"beta", "pf", "design_point", "importance"}, "sorm": {…}, "monte_carlo":
+{"pf", "ci", "n", "status_counts", …}, "importance_sampling": {…}}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+
+import tomllib
+
+from ._common import CLIError, check_positive, check_positive_int
+
+__all__ = ["add_subparser", "parse_distribution", "run"]
+
+
+def add_subparser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("reliability", help="probability of flutter P_f and β (FORM, SORM, Monte Carlo)",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("case", nargs="?", default="iabse-1.1a", help="case name or TOML file (default iabse-1.1a)")
+    p.add_argument("--wind", default=None, help="wind-speed distribution DIST:P1,P2 (m/s), e.g. gumbel:45,5")
+    p.add_argument("--wind-return", type=float, default=None, help="T-year return value of the 10-min mean (m/s)")
+    p.add_argument("--return-period", type=float, default=50.0, help="T of --wind-return, years (default 50)")
+    p.add_argument("--cov", type=float, default=0.12, help="coefficient of variation of annual maxima (0.12)")
+    p.add_argument("--years", type=float, default=50.0, help="reference period of --wind-return, years (50)")
+    p.add_argument("--random", action="append", default=None, metavar="NAME=DIST:P1,P2@TARGET",
+                   help="a random structural input (repeatable)")
+    p.add_argument("--samples", type=int, default=None, help="Monte Carlo samples (default 10000; 0: none)")
+    p.add_argument("--is-samples", type=int, default=2000, help="importance samples (default 2000; 0: none)")
+    p.add_argument("--no-sorm", action="store_true", help="skip SORM (no Hessian)")
+    p.add_argument("--u-max", type=float, default=150.0, help="largest speed of the flutter search, m/s")
+    p.add_argument("--n-sweep", type=int, default=30, help="speeds in the seeding sweep (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=run)
+    return p
+
+
+_DIST = re.compile(r"^\s*([A-Za-z]+)\s*:\s*([^,]+)\s*,\s*([^,]+)\s*$")
+
+
+def parse_distribution(text: str, flag: str, units: str = ""):
+    """``DIST:P1,P2`` → a marginal (normal/lognormal: mean, std; gumbel: mean, std; weibull: scale, shape)."""
+    m = _DIST.match(text)
+    if m is None:
+        raise CLIError(f"{flag} {text!r}: expected DIST:P1,P2, e.g. gumbel:45,5")
+    kind = m.group(1).lower()
+    try:
+        p1, p2 = float(m.group(2)), float(m.group(3))
+    except ValueError:
+        raise CLIError(f"{flag} {text!r}: parameters must be numbers") from None
+    return _marginal(kind, p1, p2, flag, text, units)
+
+
+def _marginal(kind, p1, p2, flag, text, units):
+    from .. import reliability as rl
+
+    try:
+        if kind == "normal":
+            return rl.Normal(p1, p2, units)
+        if kind == "lognormal":
+            return rl.LogNormal(p1, p2, units)
+        if kind == "gumbel":
+            return rl.Gumbel.from_moments(p1, p2, units)
+        if kind == "weibull":
+            return rl.Weibull(p1, p2, units)
+    except ValueError as e:
+        raise CLIError(f"{flag} {text!r}: {e}") from None
+    raise CLIError(f"{flag} {text!r}: unknown distribution {kind!r}; valid: normal, lognormal, gumbel, weibull")
+
+
+def _section(case_arg):
+    """The [reliability] table of a case file (embedded cases have none)."""
+    import pathlib
+
+    p = pathlib.Path(case_arg)
+    if not p.is_file():
+        return {}
+    with open(p, "rb") as fh:
+        return tomllib.load(fh).get("reliability", {})
+
+
+def _from_table(name, t, file):
+    where = f"{file}: [reliability.random.{name}]" if name else f"{file}: [reliability] wind"
+    t = dict(t)
+    kind = str(t.pop("distribution", "")).lower()
+    units = str(t.pop("units", "m/s" if not name else ""))
+    target = t.pop("target", None)
+    keys = {"normal": ("mean", "std"), "lognormal": ("mean", "std"), "gumbel": ("mean", "std"),
+            "weibull": ("scale", "shape")}
+    if kind not in keys:
+        raise CLIError(f"{where}: distribution = {kind!r}: valid: normal, lognormal, gumbel, weibull")
+    a, b = keys[kind]
+    for k in t:
+        if k not in (a, b):
+            raise CLIError(f"{where}: {k} = {t[k]!r}: unknown key; valid: distribution, units, target, {a}, {b}")
+    if a not in t or b not in t:
+        raise CLIError(f"{where}: needs {a} and {b}")
+    return _marginal(kind, float(t[a]), float(t[b]), where, f"{kind}:{t[a]},{t[b]}", units), target
+
+
+def _inputs(args, case):
+    from .. import reliability as rl
+
+    sec = _section(args.case)
+    file = str(args.case)
+    variables, targets = {}, {}
+    if args.random:
+        for spec in args.random:
+            m = re.match(r"^\s*([A-Za-z_]\w*)\s*=\s*([^@]+)@(.+)$", spec)
+            if m is None:
+                raise CLIError(f"--random {spec!r}: expected NAME=DIST:P1,P2@TARGET")
+            variables[m.group(1)] = parse_distribution(m.group(2), f"--random {m.group(1)}")
+            targets[m.group(1)] = m.group(3).strip()
+    elif "random" in sec:
+        for name, t in sec["random"].items():
+            marg, target = _from_table(name, t, file)
+            if target is None:
+                raise CLIError(f"{file}: [reliability.random.{name}]: needs target (e.g. 'structure.frequency_hz[1]')")
+            variables[name], targets[name] = marg, target
+    else:
+        f = [float(v) for v in case.structure.natural_frequencies_hz()]
+        for i, fi in enumerate(f):
+            variables[f"f{i + 1}"] = rl.Normal(fi, 0.02 * fi, "Hz")
+            targets[f"f{i + 1}"] = f"structure.frequency_hz[{i}]"
+    if args.wind is not None:
+        wind = parse_distribution(args.wind, "--wind", "m/s")
+    elif args.wind_return is not None:
+        for flag, v in (("--wind-return", args.wind_return), ("--return-period", args.return_period - 1.0),
+                        ("--cov", args.cov), ("--years", args.years)):
+            check_positive(flag, v)
+        wind = rl.extreme_wind(args.wind_return, args.return_period, args.cov, args.years)
+    elif "wind" in sec:
+        w = dict(sec["wind"])
+        if "U_return" in w:
+            wind = rl.extreme_wind(float(w["U_return"]), float(w.get("T_return", 50.0)), float(w.get("cov", 0.12)),
+                                   float(w.get("years", 50.0)))
+        else:
+            wind, _ = _from_table("", w, file)
+    else:
+        raise CLIError("no wind distribution: give --wind DIST:P1,P2, --wind-return U_T or a [reliability] wind")
+    if "U_wind" in variables:
+        raise CLIError("--random U_wind: the name U_wind is reserved for the wind speed")
+    variables["U_wind"] = wind
+    corr = sec.get("correlation") if not args.random else None
+    if corr is not None:
+        import numpy as np
+
+        n = len(variables)
+        R = np.eye(n)
+        c = np.asarray(corr, dtype=float)
+        if c.shape != (n - 1, n - 1):
+            raise CLIError(f"{file}: [reliability] correlation: expected a {n - 1}×{n - 1} matrix (the random "
+                           f"structural inputs, in order), got shape {c.shape}")
+        R[: n - 1, : n - 1] = c
+        return rl.RandomVector(variables, R), targets
+    return rl.RandomVector(variables), targets
+
+
+def run(args) -> int:
+    import jax
+    import numpy as np
+
+    from .. import flutter as fl
+    from .. import reliability as rl
+    from ..io import load_case
+
+    check_positive("--u-max", args.u_max, "m/s")
+    check_positive_int("--n-sweep", args.n_sweep)
+    samples = 10000 if args.samples is None else args.samples
+    sec = _section(args.case)
+    if args.samples is None and "samples" in sec:
+        samples = int(sec["samples"])
+    if samples < 0 or args.is_samples < 0:
+        raise CLIError("--samples/--is-samples must be >= 0")
+    case = load_case(args.case)
+    if case.flutter_derivatives is None:
+        raise CLIError(f"case {case.name!r} has no flutter derivatives")
+    system = fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)
+    rv, targets = _inputs(args, case)
+    ls = rl.FlutterLimitState(system, rv, targets, "U_wind", U_max=args.u_max, n_sweep=args.n_sweep)
+    f = rl.form(ls)
+    out = {"case": case.name, "variables": rv.describe(), "targets": targets,
+           "form": {"beta": f.beta, "pf": f.pf, "converged": f.converged, "iterations": f.n_iter,
+                    "design_point": f.x_star, "importance": dict(zip(rv.names, map(float, f.importance)))}}
+    if not args.no_sorm:
+        s = rl.sorm(ls, f)
+        out["sorm"] = {"pf_breitung": s.pf_breitung, "beta_breitung": s.beta_breitung, "pf_tvedt": s.pf_tvedt,
+                       "beta_tvedt": s.beta_tvedt, "curvatures": [float(k) for k in s.curvatures]}
+    if samples:
+        mc = rl.monte_carlo(ls, samples, jax.random.PRNGKey(args.seed))
+        out["monte_carlo"] = {"pf": mc.pf, "beta": mc.beta, "ci95": list(mc.ci), "n": mc.n, "n_fail": mc.n_fail,
+                              "n_undetermined": mc.n_undetermined, "pf_bounds": list(mc.pf_bounds),
+                              "status_counts": mc.status_counts, "seconds": mc.seconds,
+                              "U_cr_mean": float(np.nanmean(np.where(mc.status == 0, mc.capacity, np.nan)))}
+    if args.is_samples:
+        is_ = rl.importance_sampling(ls, f.u_star, args.is_samples, jax.random.PRNGKey(args.seed + 1))
+        out["importance_sampling"] = {"pf": is_.pf, "cov": is_.cov, "ci95": list(is_.ci), "n": is_.n,
+                                      "n_undetermined": is_.n_undetermined}
+    if args.json:
+        print(json.dumps(out, indent=2, default=float))
+        return 0 if f.converged else 1
+    print(f"case {case.name}: P_f = P(U_cr < U_wind)")
+    for name, d in rv.describe().items():
+        print(f"  {name:10s} {d}" + (f"  -> {targets[name]}" if name in targets else ""))
+
+    def b(p):
+        return -_ppf(p)
+
+    print(f"FORM   beta = {f.beta:.4f}  P_f = {f.pf:.4e}  ({'converged' if f.converged else 'NOT converged'}, "
+          f"{f.n_iter} iterations)")
+    print("       design point: " + ", ".join(f"{k} = {v:.5g}" for k, v in f.x_star.items()))
+    print("       importance alpha^2: " + ", ".join(f"{k} {v:.3f}" for k, v in zip(rv.names, f.importance)))
+    if "sorm" in out:
+        s = out["sorm"]
+        print(f"SORM   Breitung P_f = {s['pf_breitung']:.4e} (beta {s['beta_breitung']:.4f}); "
+              f"Tvedt P_f = {s['pf_tvedt']:.4e} (beta {s['beta_tvedt']:.4f})")
+    if "monte_carlo" in out:
+        m = out["monte_carlo"]
+        print(f"MC     P_f = {m['pf']:.4e}  95% CI [{m['ci95'][0]:.4e}, {m['ci95'][1]:.4e}]  beta = {b(m['pf']):.4f}  "
+              f"({m['n']} samples, {m['n_fail']} failures, {m['n_undetermined']} undetermined; "
+              f"statuses {m['status_counts']})")
+    if "importance_sampling" in out:
+        m = out["importance_sampling"]
+        print(f"IS     P_f = {m['pf']:.4e}  c.o.v. {m['cov']:.3f}  ({m['n']} samples around the design point)")
+    return 0 if f.converged else 1
+
+
+def _ppf(p):
+    from scipy import stats
+
+    return float(stats.norm.ppf(p)) if 0 < p < 1 else math.nan

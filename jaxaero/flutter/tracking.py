@@ -1,0 +1,187 @@
+"""Branch post-processing of velocity sweeps for V–f / V–ζ diagrams: where a branch stops being a
+continuous, oscillatory mode, and which structural mode each branch is.
+
+The sweeps (:mod:`.sweeps`) already order their eigenvalues branch by branch by eigenvector continuity
+(MAC), so a branch is continuous *while it exists*.  What they cannot do is keep a branch that has
+stopped existing: a p-k branch that becomes heavily damped has no oscillatory p-k root left (the p-k
+iteration assumes near-harmonic motion, e = exp(iωt) with ζ small) and its iteration then wanders
+(IABSE 1.1a heave near 76 m/s: f 0.087 → 0.053 → 0.095 Hz) and finally locks onto a neighbouring
+branch (heave duplicates torsion beyond ≈ 95 m/s); a state-space conjugate pair that meets the real
+axis becomes two real (non-oscillatory) roots.  :func:`track_branches` cuts each branch at the first
+speed where one of these happens and says why, so that a diagram draws each branch continuously up to
+there and marks the end:
+
+* ``"non-oscillatory"`` — |Im λ| / 2π below ``f_floor_hz`` (a real root: aperiodic motion);
+* ``"heavily damped"`` — ζ = −Re λ/|λ| ≥ ``zeta_max`` (default 0.9; for p-k a root that damped is
+  outside the method's validity);
+* ``"merged with <branch>"`` — the branch coincides (relative distance ≤ ``merge_rtol``) with another
+  branch that was already there: it has locked onto that branch (the one of the pair whose last step
+  was longer is cut);
+* ``"jump"`` — a discontinuity: the step λ_k − λ_{k−1} departs from the linear extrapolation of the
+  previous step by more than ``jump_rtol`` |λ_{k−1}| (smooth branches change by O(ΔU²) there); with
+  ``branch_point=True`` the fast fall of |Im λ| towards a real-axis collision is not a jump.
+
+Everything here is host-side NumPy post-processing of a finished sweep (no differentiation through it).
+Frequencies in Hz, speeds in m/s, ζ dimensionless (negative = growing).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+__all__ = ["TrackedBranches", "track_branches", "mode_names", "branch_modes", "tracked_sweep"]
+
+_DOF_NAMES = ("sway (y)", "heave (z)", "torsion (θ)")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackedBranches:
+    """Branches of a sweep cut where they stop being continuous oscillatory modes.
+
+    Fields: ``U`` (nU,) m/s; ``eigenvalues`` (nU, N) complex, NaN after each branch's end;
+    ``end`` (N,) index of the last valid speed of each branch (nU − 1 if it never ends);
+    ``reason`` (N,) why it ends ("" if it does not); ``labels`` (N,) names of the branches.
+    """
+
+    U: np.ndarray
+    eigenvalues: np.ndarray
+    end: np.ndarray
+    reason: tuple
+    labels: tuple
+
+    @property
+    def frequency_hz(self) -> np.ndarray:
+        """|Im λ|/2π (Hz), NaN after the end of the branch."""
+        return np.abs(self.eigenvalues.imag) / (2 * np.pi)
+
+    @property
+    def damping_ratio(self) -> np.ndarray:
+        """ζ = −Re λ/|λ| (-), NaN after the end of the branch."""
+        return -self.eigenvalues.real / np.abs(self.eigenvalues)
+
+    def ended(self, j: int) -> bool:
+        return bool(self.reason[j])
+
+    def end_speed(self, j: int) -> float:
+        """Last speed (m/s) at which branch ``j`` is valid."""
+        return float(self.U[self.end[j]])
+
+
+def _zeta(lam):
+    return -lam.real / np.maximum(np.abs(lam), 1e-300)
+
+
+def track_branches(U, eigenvalues, *, labels=None, zeta_max: float = 0.9, f_floor_hz: float = 1e-4,
+                   merge_rtol: float = 1e-6, jump_rtol: float = 0.15, branch_point: bool = False) -> TrackedBranches:
+    """Cut the branches (columns) of ``eigenvalues`` (nU, N) complex along ``U`` (nU,) m/s, increasing,
+    at their first non-oscillatory, heavily damped, merged or discontinuous point (module docstring).
+
+    ``labels`` (N,) names of the branches (default ``"branch j"``).  ``branch_point=True`` (exact
+    eigenvalues, e.g. a state-space sweep) accepts the fast fall of |Im λ| of a pair approaching the
+    real axis (Im λ ~ √(U* − U)) as continuous, so the branch is cut where it becomes non-oscillatory
+    rather than where it starts to fall.  Bad input → ``ValueError``."""
+    U = np.asarray(U, dtype=float)
+    lam = np.array(eigenvalues, dtype=complex)
+    where = "track_branches: "
+    if lam.ndim != 2 or lam.shape[0] != U.shape[0] or U.ndim != 1:
+        raise ValueError(f"{where}eigenvalues: expected shape (len(U), n_branches) = ({U.shape[0]}, N), "
+                         f"got {lam.shape}")
+    if U.size > 1 and np.any(np.diff(U) <= 0):
+        raise ValueError(f"{where}U: speeds must increase strictly, got {U.tolist()}")
+    for name, v in (("zeta_max", zeta_max), ("merge_rtol", merge_rtol), ("jump_rtol", jump_rtol)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{where}{name} must be positive and finite, got {v!r}")
+    nU, N = lam.shape
+    labels = tuple(labels) if labels is not None else tuple(f"branch {j}" for j in range(N))
+    if len(labels) != N:
+        raise ValueError(f"{where}labels: need {N} names, got {len(labels)}")
+    alive = np.ones(N, bool)
+    end = np.full(N, nU - 1)
+    reason = [""] * N
+
+    def cut(j, k, why):
+        alive[j] = False
+        end[j] = k - 1
+        reason[j] = why
+
+    for k in range(nU):
+        # merging first: two live branches at the same eigenvalue; cut the one that moved further
+        live = np.flatnonzero(alive)
+        for a_i, a in enumerate(live):
+            for b in live[a_i + 1:]:
+                if k == 0 or not (alive[a] and alive[b]):
+                    continue
+                if abs(lam[k, a] - lam[k, b]) <= merge_rtol * max(abs(lam[k, a]), abs(lam[k, b])):
+                    da, db = abs(lam[k, a] - lam[k - 1, a]), abs(lam[k, b] - lam[k - 1, b])
+                    lost, kept = (a, b) if da >= db else (b, a)
+                    cut(lost, k, f"merged with {labels[kept]}")
+        for j in np.flatnonzero(alive):
+            x = lam[k, j]
+            if not np.isfinite(x):
+                cut(j, k, "non-finite")
+            elif abs(x.imag) / (2 * np.pi) < f_floor_hz:
+                cut(j, k, "non-oscillatory")
+            elif _zeta(x) >= zeta_max:
+                cut(j, k, "heavily damped")
+            elif k >= 2:
+                step, prev = x - lam[k - 1, j], lam[k - 1, j] - lam[k - 2, j]
+                h, hp = U[k] - U[k - 1], U[k - 1] - U[k - 2]
+                dev = step - prev * h / hp
+                # approaching the real axis: near a branch point Im λ ~ √(U* − U) changes fast (legitimate
+                # for exact eigenvalues); accepted when |Im λ| shrinks and Re λ stays smooth
+                towards_axis = branch_point and abs(x.imag) < abs(lam[k - 1, j].imag) and (
+                    abs(dev.real) <= jump_rtol * abs(lam[k - 1, j]))
+                if abs(dev) > jump_rtol * abs(lam[k - 1, j]) and not towards_axis:
+                    cut(j, k, "jump")
+    masked = lam.copy()
+    for j in range(N):
+        masked[end[j] + 1:, j] = np.nan + 1j * np.nan
+    return TrackedBranches(U, masked, end, tuple(reason), labels)
+
+
+def mode_names(structure, B: float | None = None) -> tuple:
+    """Names of the structural modes, e.g. ``"heave (z), 0.100 Hz"``: the dominant DOF of each mode
+    shape by Σ_n w_n φ_{n,d}² with θ scaled by B/2 (m) when the chord ``B`` (m) is given, and the
+    still-air natural frequency."""
+    phi = np.asarray(structure.mode_shapes, dtype=float)  # (nodes, 3, modes)
+    w = np.asarray(structure.weights, dtype=float)
+    scale = np.array([1.0, 1.0, 0.5 * B if B else 1.0])
+    energy = np.einsum("n,ndm->dm", w, (phi * scale[None, :, None]) ** 2)
+    f = np.asarray(structure.natural_frequencies_hz(), dtype=float)
+    return tuple(f"{_DOF_NAMES[int(np.argmax(energy[:, m]))]}, {f[m]:.3f} Hz" for m in range(phi.shape[-1]))
+
+
+def branch_modes(sweep) -> np.ndarray:
+    """Structural mode index of each branch of an :class:`~jaxaero.flutter.EigenSweep`: the largest
+    |η_m| of the branch's eigenvector at the first speed (for a p-k sweep, branch j is mode j)."""
+    n = sweep.n_modes
+    if sweep.K_outside is not None:  # p-k: one branch per structural mode
+        return np.arange(n)
+    return np.argmax(np.abs(np.asarray(sweep.eigenvectors)[0, :n]), axis=0)
+
+
+def tracked_sweep(sweep, structure=None, B: float | None = None, **kwargs) -> TrackedBranches:
+    """:func:`track_branches` of an :class:`~jaxaero.flutter.EigenSweep`, keeping one branch of each
+    oscillatory conjugate pair (Im λ > 0 at the first speed), labelled with :func:`mode_names` of
+    ``structure`` when given.  ``kwargs`` go to :func:`track_branches`; by default ``zeta_max`` is 0.9
+    for a p-k sweep (beyond, the p-k root is outside the method's validity) and 1 (off: the exact
+    eigenvalues of a state-space sweep are followed until they become real) otherwise."""
+    pk = sweep.K_outside is not None
+    kwargs.setdefault("zeta_max", 0.9 if pk else 1.0)
+    kwargs.setdefault("branch_point", not pk)
+    lam = np.asarray(sweep.eigenvalues)
+    sel = np.flatnonzero(lam[0].imag > 0)
+    labels = None
+    if structure is not None:
+        names = mode_names(structure, B)
+        modes = branch_modes(sweep)[sel]
+        labels = [names[m] for m in modes]
+        # two branches dominated by the same mode (strong coupling): number them
+        for m in set(modes.tolist()):
+            idx = [i for i, mm in enumerate(modes) if mm == m]
+            if len(idx) > 1:
+                for c, i in enumerate(idx):
+                    labels[i] = f"{labels[i]} #{c + 1}"
+    return track_branches(np.asarray(sweep.U), lam[:, sel], labels=labels, **kwargs)

@@ -1,0 +1,259 @@
+"""Probabilistic flutter (jaxaero.reliability): random inputs, FORM/SORM/IS/MC, dβ/dθ.
+
+Reference numbers: FORM on linear limit states in normals is exact (β = (μ_R − μ_S)/√(σ_R² + σ_S² − 2ρσ_Rσ_S));
+the paraboloid limit state g = β0 − u_n + ½κ Σ u_i² has the exact P_f = E[Φ(−β0 − ½κ χ²_{n−1})] (1-D
+integral by scipy.integrate.quad, an independent computation); marginal transformations against scipy.stats
+ppf; dβ/dθ against central finite differences of β from repeated FORM runs.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import integrate, stats
+
+from jaxaero import flutter as fl
+from jaxaero import reliability as rl
+from jaxaero.aero.derivatives import FlatPlateDerivatives, TabulatedFlutterDerivatives
+from jaxaero.structure import section_model
+
+# ------------------------------------------------------------------------------------ distributions
+
+
+def test_bad_distributions_raise():
+    with pytest.raises(ValueError, match=r"Normal\.std.*-1"):
+        rl.Normal(1.0, -1.0)
+    with pytest.raises(ValueError, match=r"Gumbel\.scale"):
+        rl.Gumbel(30.0, 0.0)
+    with pytest.raises(ValueError, match=r"Weibull\.shape"):
+        rl.Weibull(10.0, -2.0)
+    with pytest.raises(ValueError, match=r"LogNormal\.mean"):
+        rl.LogNormal(-1.0, 0.1)
+    with pytest.raises(ValueError, match=r"positive definite; smallest eigenvalue -0\.2"):
+        rl.RandomVector({"a": rl.Normal(0, 1), "b": rl.Normal(0, 1)}, [[1.0, 1.2], [1.2, 1.0]])
+    with pytest.raises(ValueError, match="symmetric"):
+        rl.RandomVector({"a": rl.Normal(0, 1), "b": rl.Normal(0, 1)}, [[1.0, 0.2], [0.1, 1.0]])
+    with pytest.raises(ValueError, match="diagonal"):
+        rl.RandomVector({"a": rl.Normal(0, 1), "b": rl.Normal(0, 1)}, [[2.0, 0.0], [0.0, 1.0]])
+    K = np.geomspace(0.1, 10, 12)
+    tab = TabulatedFlutterDerivatives(K, FlatPlateDerivatives()(K))
+    with pytest.raises(ValueError, match="unknown flutter derivative 'H9\\*'"):
+        rl.FlutterDerivativeField(tab, ["H9*"], 0.1)
+    with pytest.raises(ValueError, match=r"FlutterDerivativeField\.std"):
+        rl.FlutterDerivativeField(tab, ["H1*"], -0.1)
+    with pytest.raises(ValueError, match="smallest eigenvalue"):
+        rl.FlutterDerivativeField(tab, ["H1*", "A2*"], 0.1, derivative_correlation=[[1, 1.5], [1.5, 1]])
+
+
+def test_marginals_against_scipy():
+    # x = F⁻¹(Φ(u)) against scipy.stats ppf (independent implementation), and the inverse map
+    u = np.linspace(-4.0, 4.0, 17)
+    p = stats.norm.cdf(u)
+    cases = [
+        (rl.Normal(3.0, 0.5), stats.norm(3.0, 0.5)),
+        (rl.LogNormal(2.0, 0.4), stats.lognorm(s=np.sqrt(np.log1p(0.04)), scale=2.0 / np.sqrt(1 + 0.04))),
+        (rl.Gumbel(30.0, 3.0), stats.gumbel_r(30.0, 3.0)),
+        (rl.Weibull(8.0, 2.2), stats.weibull_min(2.2, scale=8.0)),
+    ]
+    for d, ref in cases:
+        x = np.asarray(d.from_normal(jnp.asarray(u)))
+        np.testing.assert_allclose(x, ref.ppf(p), rtol=1e-9)
+        np.testing.assert_allclose(np.asarray(d.to_normal(jnp.asarray(x))), u, atol=1e-7)
+        np.testing.assert_allclose(float(d.mean()), ref.mean(), rtol=1e-10)
+        np.testing.assert_allclose(float(d.std()), ref.std(), rtol=1e-10)
+
+
+def test_random_vector_copula():
+    # Gaussian copula: the normal scores Φ⁻¹(F_i(x_i)) have correlation R (sample check), inverse ∘ transform = id
+    R = np.array([[1.0, 0.6, -0.2], [0.6, 1.0, 0.1], [-0.2, 0.1, 1.0]])
+    rv = rl.RandomVector({"a": rl.Gumbel(30.0, 3.0), "b": rl.Weibull(2.0, 3.0), "c": rl.LogNormal(1.0, 0.2)}, R)
+    u = jax.random.normal(jax.random.PRNGKey(1), (50000, 3))
+    x = rv.transform(u)
+    z = np.stack([np.asarray(m.to_normal(x[k])) for k, m in zip(rv.names, rv.marginals)], axis=1)
+    np.testing.assert_allclose(np.corrcoef(z.T), R, atol=0.015)
+    np.testing.assert_allclose(np.asarray(rv.inverse(x)), np.asarray(u), atol=1e-8)
+
+
+def test_extreme_wind_return_value():
+    # the T-year value of the annual-maximum Gumbel is the given U_T; the N-year maximum shifts by β ln N
+    annual = rl.extreme_wind(40.0, 50.0, 0.12)
+    assert float(rl.gumbel_return_value(annual, 50.0)) == pytest.approx(40.0, rel=1e-12)
+    assert float(annual.std() / annual.mean()) == pytest.approx(0.12, rel=1e-12)
+    ref50 = rl.extreme_wind(40.0, 50.0, 0.12, reference_years=50.0)
+    # P(max over 50 years ≤ U_50) = (1 − 1/50)^50 (independent years)
+    p = float(jnp.exp(-jnp.exp(-(40.0 - ref50.location) / ref50.scale)))
+    assert p == pytest.approx((1 - 1 / 50) ** 50, rel=1e-10)
+
+
+def test_fd_field_covariance():
+    # sample covariance of δ_H1(K_i), δ_A2(K_j) vs s_d s_e R_de exp(-(ln K_i - ln K_j)²/2ℓ²) (all KL terms kept)
+    K = np.geomspace(0.2, 5.0, 8)
+    tab = TabulatedFlutterDerivatives(K, FlatPlateDerivatives()(K))
+    R = np.array([[1.0, 0.6], [0.6, 1.0]])
+    fld = rl.FlutterDerivativeField(tab, ["H1*", "A2*"], [0.1, 0.2], length=0.7, derivative_correlation=R,
+                                    n_terms=8, relative=True)
+    assert fld.variance_retained() == pytest.approx(1.0)
+    xi = jax.random.normal(jax.random.PRNGKey(3), (40000, fld.dim))
+    d = np.asarray(jax.vmap(fld.perturbation)(xi))  # (n, 2, nK)
+    emp = np.cov(d.reshape(d.shape[0], -1).T)
+    lnK = np.log(K)
+    C = np.exp(-((lnK[:, None] - lnK[None, :]) ** 2) / (2 * 0.7**2))
+    fdv = np.asarray(tab.values)
+    s = np.stack([0.1 * np.abs(fdv[:, 1, 0]), 0.2 * np.abs(fdv[:, 2, 1])])  # H1* row 1 col 0; A2* row 2 col 1
+    ref = np.kron(R, C) * np.outer(s.ravel(), s.ravel())
+    np.testing.assert_allclose(emp, ref, atol=0.03 * ref.max())
+    table = fld.sample_table(xi[0])
+    np.testing.assert_allclose(np.asarray(table.values[:, 1, 0]) - fdv[:, 1, 0], d[0, 0], rtol=1e-12)
+
+
+# ------------------------------------------------------------------------------------ FORM / SORM / MC
+
+
+def _resistance_load(rho=0.0):
+    rv = rl.RandomVector({"R": rl.Normal(10.0, 1.5), "S": rl.Normal(5.0, 1.0)}, [[1.0, rho], [rho, 1.0]])
+    return rl.LimitState(rv, lambda x: x["R"] - x["S"])
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.4])
+def test_form_linear_exact(rho):
+    # theory: g = R − S with normals is linear in u: FORM is exact
+    ls = _resistance_load(rho)
+    f = rl.form(ls)
+    beta = 5.0 / np.sqrt(1.5**2 + 1.0**2 - 2 * rho * 1.5 * 1.0)
+    assert f.converged and f.beta == pytest.approx(beta, rel=1e-10)
+    assert f.pf == pytest.approx(stats.norm.cdf(-beta), rel=1e-9)
+    assert np.sum(f.importance) == pytest.approx(1.0)
+    assert f.x_star["R"] == pytest.approx(f.x_star["S"], abs=1e-8)  # on g = 0
+    s = rl.sorm(ls, f)
+    np.testing.assert_allclose(s.curvatures, 0.0, atol=1e-10)
+    assert s.pf_breitung == pytest.approx(f.pf, rel=1e-9) and s.pf_tvedt == pytest.approx(f.pf, rel=1e-9)
+
+
+def _paraboloid(beta0, kappa, n):
+    rv = rl.RandomVector({f"u{i}": rl.Normal(0.0, 1.0) for i in range(n)})
+
+    def g(x):
+        u = jnp.stack([x[f"u{i}"] for i in range(n)], axis=-1)
+        return beta0 - u[..., -1] + 0.5 * kappa * jnp.sum(u[..., :-1] ** 2, axis=-1)
+
+    return rl.LimitState(rv, g)
+
+
+def test_sorm_paraboloid_vs_exact_and_mc():
+    beta0, kappa, n = 2.5, 0.15, 4
+    ls = _paraboloid(beta0, kappa, n)
+    # exact: P = E[Φ(−β0 − κ χ²/2)], χ² with n−1 dof (independent 1-D quadrature)
+    exact = integrate.quad(lambda c: stats.norm.cdf(-beta0 - 0.5 * kappa * c) * stats.chi2.pdf(c, n - 1), 0, np.inf,
+                           epsabs=1e-14)[0]
+    f = rl.form(ls)
+    assert f.beta == pytest.approx(beta0, rel=1e-8)
+    s = rl.sorm(ls, f)
+    np.testing.assert_allclose(s.curvatures, kappa, rtol=1e-8)  # theory: principal curvatures κ
+    # Breitung is asymptotic (β → ∞): 7 % high at β = 2.5, βκ = 0.375; Tvedt 0.35 % low
+    assert exact < s.pf_breitung < 1.1 * exact
+    assert s.pf_tvedt == pytest.approx(exact, rel=0.005)
+    mc = rl.monte_carlo(ls, 200_000, jax.random.PRNGKey(0))
+    assert mc.ci[0] <= exact <= mc.ci[1]
+    assert mc.ci[0] <= s.pf_tvedt <= mc.ci[1]
+    assert not (mc.ci[0] <= f.pf <= mc.ci[1])  # FORM ignores the curvature: outside the MC interval here
+    is_ = rl.importance_sampling(ls, f.u_star, 20_000)
+    assert abs(is_.pf - exact) < 3 * is_.cov * exact
+
+
+def test_beta_sensitivity_vs_fd():
+    # nonlinear in u (lognormal resistance, Gumbel load): dβ/dθ (envelope theorem) vs central FD of FORM β
+    def build(mR, sS):
+        rv = rl.RandomVector({"R": rl.LogNormal(mR, 1.2), "S": rl.Gumbel.from_moments(4.0, sS)})
+        return rl.LimitState(rv, lambda x: x["R"] ** 1.5 / 3.0 - x["S"])
+
+    ls = build(8.0, 0.8)
+    f = rl.form(ls, tol=1e-10)
+    sens = rl.beta_sensitivities(ls, f)
+    dR = float(sens.variables.marginals[0].mean_)
+    dloc = float(sens.variables.marginals[1].location)
+    h = 1e-4
+    fd = (rl.form(build(8.0 + h, 0.8), tol=1e-12).beta - rl.form(build(8.0 - h, 0.8), tol=1e-12).beta) / (2 * h)
+    assert dR == pytest.approx(fd, rel=1e-5)
+    assert dR > 0 and dloc < 0  # more resistance: safer; larger loads: less safe
+
+
+def test_wilson_interval():
+    # scipy's binomtest Wilson interval (independent implementation)
+    lo, hi = rl.wilson_interval(37, 1000)
+    ref = stats.binomtest(37, 1000).proportion_ci(0.95, method="wilson")
+    assert lo == pytest.approx(ref.low, rel=1e-10) and hi == pytest.approx(ref.high, rel=1e-10)
+
+
+# ------------------------------------------------------------------------------------ flutter
+
+
+@pytest.fixture(scope="module")
+def section_limit_state():
+    K = np.geomspace(0.08, 12.0, 48)
+    tab = TabulatedFlutterDerivatives(K, FlatPlateDerivatives()(K))
+    st = section_model(22740.0, 2.47e6, (0.1, 0.278), 0.003, dofs="zt")
+    system = fl.DerivativeSystem(st, tab, 31.0, 1.22)  # IABSE 1.1a with tabulated Theodorsen FDs
+    rv = rl.RandomVector({"f_t": rl.Normal(0.278, 0.008, "Hz"), "m_t": rl.LogNormal(1.0, 0.05, "-"),
+                          "U": rl.Gumbel.from_moments(55.0, 5.0, "m/s")})
+    return rl.FlutterLimitState(system, rv, {"f_t": "structure.frequency_hz[1]", "m_t": "structure.modal_mass[1]*"},
+                                "U", U_max=150.0, n_sweep=20, U_min=30.0)
+
+
+def test_flutter_form_and_beta_sensitivity(section_limit_state):
+    import equinox as eqx
+
+    ls = section_limit_state
+    f = rl.form(ls)
+    assert f.converged and abs(f.g_star) < 1e-6
+    assert f.importance[2] > 0.8  # the wind dominates the scatter of g
+    # dβ/d(location of the wind Gumbel) by the envelope theorem vs central FD of β (two more FORM runs, same
+    # compiled functions)
+    sens = rl.beta_sensitivities(ls, f)
+    d_loc = float(sens.variables.marginals[2].location)
+    h = 0.05
+    betas = []
+    for sgn in (1, -1):
+        g = ls.variables.marginals[2]
+        rv = rl.RandomVector({"f_t": ls.variables.marginals[0], "m_t": ls.variables.marginals[1],
+                              "U": rl.Gumbel(g.location + sgn * h, g.scale, "m/s")})
+        betas.append(rl.form(eqx.tree_at(lambda t: t.variables, ls, rv), f.u_star, tol=1e-9).beta)
+    assert d_loc == pytest.approx((betas[0] - betas[1]) / (2 * h), rel=2e-3)
+    # the torsional frequency raises U_cr: a larger mean f_θ increases β
+    assert float(sens.variables.marginals[0].mean_) > 0
+
+
+@pytest.mark.slow  # four more compilations of the vmapped/differentiated flutter root (~1-2 min on 2 cores)
+def test_flutter_sorm_is_mc(section_limit_state):
+    ls = section_limit_state
+    f = rl.form(ls)
+    # at the design point U_cr(x*) = U_wind(x*) (g = 0), checked by an independent flutter_speed call
+    r = fl.flutter_speed(ls.system_at(jnp.asarray(f.u_star)), 150.0)
+    assert float(r.U_cr) == pytest.approx(f.x_star["U"], rel=1e-6)
+    s = rl.sorm(ls, f)
+    # importance sampling around u* confirms FORM/SORM (near-linear limit state)
+    is_ = rl.importance_sampling(ls, f.u_star, 2000)
+    assert is_.n_undetermined == 0
+    assert abs(is_.pf - s.pf_tvedt) < 3 * is_.cov * is_.pf
+    assert abs(f.pf / is_.pf - 1) < 0.15
+    mc = rl.monte_carlo(ls, 2000)
+    assert sum(mc.status_counts.values()) == 2000 and mc.n_undetermined == 0
+    assert mc.ci[0] <= is_.pf <= mc.ci[1]
+
+
+# ------------------------------------------------------------------------------------ CLI (input errors)
+
+
+def test_cli_input_errors(capsys):
+    from jaxaero.cli import main
+
+    assert main(["reliability", "iabse-1.1a"]) == 2
+    assert "no wind distribution" in capsys.readouterr().err
+    assert main(["reliability", "--wind", "gumbel:50,-5"]) == 2
+    assert "Gumbel.from_moments: std" in capsys.readouterr().err
+    assert main(["reliability", "--wind", "gumbel:50,5", "--random", "f=cauchy:1,1@structure.frequency_hz[0]"]) == 2
+    assert "unknown distribution 'cauchy'" in capsys.readouterr().err
+    assert main(["reliability", "--wind", "gumbel:50,5", "--random", "f=normal:0.1,0.01@structure.nope[0]"]) == 2
+    assert "has no 'structure.nope'" in capsys.readouterr().err
+    bad_index = "f=normal:0.1,0.01@structure.frequency_hz[7]"
+    assert main(["reliability", "--wind", "gumbel:50,5", "--random", bad_index]) == 2
+    assert "index 7 out of range" in capsys.readouterr().err
