@@ -6,9 +6,10 @@ Problems:
   tabulated at 48 K points; random torsional frequency (Normal, 0.278 Hz, c.o.v. 3 %), torsional
   inertia factor (LogNormal, 1, 5 %), structural damping (LogNormal, 0.003, 30 %) and the extreme wind
   (Gumbel, mean 58 m/s, std 5 m/s); the heave frequency f_z is a deterministic design variable;
-* 12-mode span model of benchmarks/flutter.py (1200 m, 61 nodes), random frequency and mass factors.
+* 12-mode span model of benchmarks/flutter.py (1200 m, 61 nodes), random frequency and mass factors
+  (default 2,000 samples: larger runs hung in the XLA CPU runtime on the 2-core test machine, see ``--n12``).
 
-Measured: 10⁵ (2-mode) and N_12 (12-mode; ``--n12``, default 10⁴) flutter solves by vmapped Monte Carlo
+Measured: 10⁵ (2-mode) and N_12 (12-mode; ``--n12``, default 2,000) flutter solves by vmapped Monte Carlo
 in ONE compiled call (chunked ``lax.map``; compile time reported separately), samples/s; the same solves
 on a subset by the NumPy/SciPy p-k velocity-stepping loop of benchmarks/flutter.py (agreement of U_cr and
 the speedup per solve); FORM/SORM/IS vs MC P_f; dP_f/df_z by FORM (envelope theorem) vs central FD of
@@ -116,7 +117,9 @@ def numpy_loop(ls, u, out, m, label):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--fast", action="store_true")
-    ap.add_argument("--n12", type=int, default=10_000)
+    # 12-mode: 2,000 by default — on this 2-core CPU, runs of 10⁴ (chunk 500) and 4,000 (chunk 1,000) hung inside
+    # the XLA CPU runtime (every thread waiting on a futex, no progress), while 2,000 (chunk 500) completes
+    ap.add_argument("--n12", type=int, default=2_000)
     a = ap.parse_args()
     n2, n12, m2, m12 = (4000, 500, 5, 2) if a.fast else (100_000, a.n12, 40, 4)
 
@@ -154,7 +157,7 @@ def main():
 
     # ---------------------------------------------------------------- 12-mode span
     ls12 = span_state()
-    out12, u12, sps12, _, _ = mc_timed(ls12, n12, 512, "12-mode")
+    out12, u12, sps12, _, _ = mc_timed(ls12, n12, 500, "12-mode")
     t_np12 = numpy_loop(ls12, u12, out12, m12, "12-mode")
     print(f"12-mode: speedup vs NumPy/SciPy loop x{t_np12 * sps12:.0f}")
 

@@ -483,9 +483,21 @@ class _Progress:
         self.stream.flush()
 
 
-#: Members vmapped together on one CPU device (:func:`run_ensemble`'s ``tile``): beyond ≈ 1,000 the vmapped
-#: step's buffers (and each member's wind and Welch blocks) leave the core's cache (benchmarks/ensemble.py).
-_CPU_TILE = 512
+#: Members vmapped together on one CPU device (:func:`run_ensemble`'s ``tile``).  Larger vmapped batches run
+#: slower per member: from ≈ 1,000 members XLA:CPU hands the step's small multiply–reduce (the modal
+#: matrix–vector products) to a separate library kernel, which breaks the step's fusion (2–3× slower), and
+#: each member's wind and Welch blocks leave the cache (benchmarks/ensemble.py).
+_CPU_TILE = 256
+
+
+def _to_host(a) -> np.ndarray:
+    """The whole array on this host: a batch sharded over the devices of several processes
+    (``jax.distributed``) is gathered from all of them first (every process gets every member)."""
+    if isinstance(a, jax.Array) and not a.is_fully_addressable:
+        from jax.experimental import multihost_utils
+
+        return np.asarray(multihost_utils.process_allgather(a, tiled=True))
+    return np.asarray(a)
 
 
 def _resolve_devices(devices):
@@ -560,8 +572,8 @@ def run_ensemble(
     record; ``n_steps`` required).  ``checkpoint`` and ``unroll`` are passed to
     :func:`streaming_statistics` (gradient memory per Welch block; steps per loop iteration).  ``tile``:
     members vmapped together inside a chunk, the sub-batches of a larger chunk running one after another
-    (cache blocking; default 512 on a single CPU device — larger vmapped batches spill the step's working
-    set out of cache and run slower per member — else the whole chunk); same results.
+    (cache blocking; default 256 on a single CPU device — larger vmapped batches run slower per member,
+    :data:`_CPU_TILE` — else the whole chunk); same results.
     """
     n_samples = _check_int("n_samples", n_samples, 1)
     chunk_size = _check_int("chunk_size", chunk_size, 1)
@@ -607,7 +619,7 @@ def run_ensemble(
         mesh = Mesh(np.asarray(devs), ("batch",))
         sharding = NamedSharding(mesh, PartitionSpec("batch"))
     bar = _Progress(total, progress)
-    outs = []
+    outs = None
     t0 = time.perf_counter()
     for start in range(0, total, chunk):
         stop = min(start + chunk, total)
@@ -621,11 +633,18 @@ def run_ensemble(
         if devs is not None:
             kd, uu = jax.device_put(kd, sharding), jax.device_put(uu, sharding)
         res = batched(kd, uu)
-        res = jax.tree_util.tree_map(lambda a: np.asarray(a)[: stop - start], res)
-        outs.append(res)
+        if outs is None:  # preallocated once: per-member results are written in place, chunk by chunk
+            outs = jax.tree_util.tree_map(lambda a: np.empty((total,) + a.shape[1:], a.dtype), res)
+
+        def put(dst, a, start=start, stop=stop):
+            dst[start:stop] = _to_host(a)[: stop - start]
+            return dst
+
+        outs = jax.tree_util.tree_map(put, outs, res)
+        del res
         bar.update(stop - start)
     wall = time.perf_counter() - t0
-    stats = jax.tree_util.tree_map(lambda *a: np.concatenate(a).reshape((n_U, n_samples) + a[0].shape[1:]), *outs)
+    stats = jax.tree_util.tree_map(lambda a: a.reshape((n_U, n_samples) + a.shape[1:]), outs)
     result = EnsembleResult(U, stats, welch_frequencies(nperseg, dt_run), wall)
     if throw and not result.ok.all():
         raise ValueError(f"run_ensemble: not every member succeeded; status counts per speed {result.status_counts()}")

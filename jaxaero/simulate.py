@@ -124,15 +124,10 @@ class ForcedMotionResult(eqx.Module):
 
 
 def _matvec(a, x):
-    """a @ x; for tiny matrices an explicit sum of scaled columns, Σ_j a[:, j] x_j — pure elementwise
-    work that XLA on CPU fuses with its neighbours.  (A dot call is far slower inside a scan step, and a
-    multiply–reduce is handed to a separate library kernel at batch sizes ≥ 1024 under ``vmap``, which
-    breaks the fusion and made ensemble throughput fall with batch size.)"""
+    """a @ x; for tiny matrices a fused broadcast-multiply-sum, which XLA on CPU runs far faster than a
+    dot call inside a scan step."""
     if a.size <= 1024:
-        acc = a[..., :, 0] * x[..., 0:1]
-        for j in range(1, a.shape[-1]):
-            acc = acc + a[..., :, j] * x[..., j : j + 1]
-        return acc
+        return jnp.sum(a * x[..., None, :], axis=-1)  # explicit: (m, n) * (1, n)
     return a @ x
 
 

@@ -17,7 +17,7 @@ devices).  On a cluster, start one process per host yourself::
     python scripts/multihost_ensemble.py --coordinator HOST0:PORT --num-processes N --process-id I
 
 (on GPU hosts leave out ``--devices-per-process``; each process sees its local GPUs).  The ensemble is a
-small K17-like 3-DOF section in LQS buffeting (12 members × 2 speeds, 20 s of turbulence), enough to
+small K17-like 3-DOF section in LQS buffeting (12 members × 2 speeds, 30 s of turbulence), enough to
 show the statistics are identical; replace :func:`ensemble` by your own case.
 """
 
@@ -45,7 +45,7 @@ def ensemble(devices):
     model = LinearQuasiSteady(LinearStaticCoefficients([0.8, -0.2, 0.05], [0.5, 4.0, 1.0]), 33.15, rho=1.225,
                               aero_centre=(0.0, 0.25, 0.25))
     wind = SpectralRepresentation(VonKarmanSpectrum((0.12, 0.1, 0.06), (140.0, 50.0, 56.0)),
-                                  DavenportCoherence(8.0), [0.0], dt=0.05, n_samples=401, f_max=3.0,
+                                  DavenportCoherence(8.0), [0.0], dt=0.05, n_samples=601, f_max=3.0,
                                   components=("u", "w"))
     res = run_ensemble(structure, model, wind, [30.0, 40.0], 12, seed=7, nperseg=64, chunk_size=8,
                        devices=devices)
@@ -103,7 +103,7 @@ def worker(coordinator: str, num_processes: int, process_id: int, out: str | Non
     jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)
     n_local, n_all = jax.local_device_count(), jax.device_count()
     sigma, status = ensemble(devices="all")
-    print(f"process {process_id}: {n_local} local of {n_all} devices, σ_z(U=40, member 0) = {sigma[1, 0, 0, 1]:.6e}")
+    print(f"process {process_id}: {n_local} local of {n_all} devices, σ_z(U=40, member 0) = {sigma[1, 0, 0, 1]:.6e}", flush=True)
     if out and process_id == 0:
         np.savez(out, sigma=sigma, status=status, devices_per_process=n_local, processes=num_processes)
     jax.distributed.shutdown()

@@ -19,7 +19,7 @@ def test_two_process_sharded_ensemble_equals_single_process(tmp_path):
     )
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-4000:]
     # both processes saw the 4 devices of the pair and computed the same member
-    lines = re.findall(r"process (\d): 2 local of 4 devices, σ_z\(U=40, member 0\) = (\S+)", r.stdout)
+    lines = re.findall(r"process (\d): 2 local of 4 devices, σ_z\(U=40, member 0\) = ([-+0-9.e]+\d)", r.stdout)
     assert sorted(p for p, _ in lines) == ["0", "1"] and lines[0][1] == lines[1][1], r.stdout
     m = re.search(r"max relative σ difference (\S+), statuses equal: True", r.stdout)
     assert m and float(m.group(1)) < 1e-9, r.stdout

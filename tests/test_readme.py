@@ -15,10 +15,12 @@ def _blocks(lang):
 
 
 def test_ci_runs_the_readme_commands():
-    install, test = _blocks("bash")[:2]
-    ci = (ROOT / ".ci" / "run").read_text()
-    for cmd in (install.strip(), test.strip()):
-        assert cmd in ci.splitlines(), f"README command {cmd!r} is not run by .ci/run"
+    # the set-up section's blocks: install + main command, the two test commands, the documentation build
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    commands = [line.split("#")[0].strip() for block in _blocks("bash")[:3] for line in block.splitlines()]
+    assert len([c for c in commands if c]) == 4
+    for cmd in filter(None, commands):
+        assert cmd in ci, f"README command {cmd!r} is not run by .ci/run"
 
 
 def test_python_example_runs_and_agrees_with_finite_differences():

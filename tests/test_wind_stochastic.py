@@ -263,8 +263,12 @@ def test_bad_input_errors():
     coh = DavenportCoherence(8.0)
     with pytest.raises(ValueError, match="length_scale must be > 0"):
         VonKarmanSpectrum((0.1, 0.1, 0.1), (140.0, -1.0, 50.0))
-    with pytest.raises(ValueError, match="intensity must be > 0"):
-        N400Spectrum((0.0, 0.1, 0.1), (100.0, 30.0, 10.0))
+    with pytest.raises(ValueError, match="intensity must be >= 0"):
+        N400Spectrum((-0.01, 0.1, 0.1), (100.0, 30.0, 10.0))
+    # a zero intensity switches an unused component off (issue #14): σ = 0 and S = 0 for it, exactly
+    off = N400Spectrum((0.0, 0.1, 0.1), (100.0, 30.0, 10.0))
+    assert float(off.variance(jnp.asarray(30.0))[0]) == 0.0
+    assert float(jnp.max(jnp.abs(off.one_sided_psd_hz(jnp.asarray([0.01, 0.1, 1.0]), jnp.asarray(30.0))[..., 0]))) == 0.0
     with pytest.raises(ValueError, match="A must be > 0"):
         N400Spectrum((0.1, 0.1, 0.1), (100.0, 30.0, 10.0), A=(6.8, 0.0, 9.4))
     with pytest.raises(ValueError, match="height must be > 0"):

@@ -38,7 +38,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.fft
 from jaxtyping import Array, Float, Int, PRNGKeyArray
 
 from .._validate import check_positive
@@ -133,6 +132,8 @@ class SpectralRepresentation(eqx.Module):
             )
         self.f_max = float(f_max)
         if n_fft is None:
+            import scipy.fft  # here: importing SciPy's FFT costs every command ~0.2 s of start-up
+
             n_fft = scipy.fft.next_fast_len(self.n_samples + (self.n_samples % 2))
         if isinstance(n_fft, bool) or not isinstance(n_fft, (int, np.integer)) or n_fft < 2:
             raise ValueError(f"{where}n_fft must be an int >= 2, got {n_fft!r}")
