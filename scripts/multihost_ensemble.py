@@ -103,7 +103,8 @@ def worker(coordinator: str, num_processes: int, process_id: int, out: str | Non
     jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)
     n_local, n_all = jax.local_device_count(), jax.device_count()
     sigma, status = ensemble(devices="all")
-    print(f"process {process_id}: {n_local} local of {n_all} devices, σ_z(U=40, member 0) = {sigma[1, 0, 0, 1]:.6e}", flush=True)
+    print(f"process {process_id}: {n_local} local of {n_all} devices, "
+          f"σ_z(U=40, member 0) = {sigma[1, 0, 0, 1]:.6e}", flush=True)
     if out and process_id == 0:
         np.savez(out, sigma=sigma, status=status, devices_per_process=n_local, processes=num_processes)
     jax.distributed.shutdown()

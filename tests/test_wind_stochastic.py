@@ -268,7 +268,8 @@ def test_bad_input_errors():
     # a zero intensity switches an unused component off (issue #14): σ = 0 and S = 0 for it, exactly
     off = N400Spectrum((0.0, 0.1, 0.1), (100.0, 30.0, 10.0))
     assert float(off.variance(jnp.asarray(30.0))[0]) == 0.0
-    assert float(jnp.max(jnp.abs(off.one_sided_psd_hz(jnp.asarray([0.01, 0.1, 1.0]), jnp.asarray(30.0))[..., 0]))) == 0.0
+    S_u = off.one_sided_psd_hz(jnp.asarray([0.01, 0.1, 1.0]), jnp.asarray(30.0))[..., 0]
+    assert float(jnp.max(jnp.abs(S_u))) == 0.0
     with pytest.raises(ValueError, match="A must be > 0"):
         N400Spectrum((0.1, 0.1, 0.1), (100.0, 30.0, 10.0), A=(6.8, 0.0, 9.4))
     with pytest.raises(ValueError, match="height must be > 0"):
