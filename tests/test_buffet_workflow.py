@@ -235,6 +235,7 @@ def test_span_case_monte_carlo_agrees_with_frequency_domain_through_the_cli(caps
 # ------------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # long reproduction (≈8 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_monte_carlo_outside_its_interval_is_explained(capsys):
     # K17 cantilever, QS model: the frequency-domain σ_θ is the linearised model's, the Monte Carlo the
     # nonlinear QS model's (README tour: −25 % at 40 m/s, far outside the interval); the output says so,

@@ -135,6 +135,7 @@ def test_flutter_model_flag_errors_exit_2(capsys):
     assert "model 'XYZ': unknown; valid: ST, LST, QS, LQS, LU" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # long reproduction (≈15 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_state_space_sensitivities_include_chord_and_density(capsys):
     """For a state-space system built from a linear force model (Tacoma: LU with RFA lag states), B and ρ
     are fields of the model, not of the system: dU_cr/dB and dU_cr/dρ must still be reported, and they

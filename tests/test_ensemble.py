@@ -41,6 +41,7 @@ def _gen(duration, dt_wind, f_max=3.0):
                                   f_max=f_max, components=("u", "w"))
 
 
+@pytest.mark.slow  # long reproduction (≈9 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_streaming_statistics_equal_stored_trajectory_and_scipy_welch():
     # independent: simulate() trajectory → numpy mean/std/max/min and scipy.signal.welch (same defaults)
     dt, n, disc, nper = 0.05, 2200, 200, 256
@@ -59,6 +60,7 @@ def test_streaming_statistics_equal_stored_trajectory_and_scipy_welch():
     assert status_name(st.status) == "successful" and int(st.count) == n - disc
 
 
+@pytest.mark.slow  # long reproduction (≈8 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_ensemble_rms_equals_frequency_domain_rms_section():
     # acceptance: linear model (LQS, unit admittance): ensemble σ of every DOF = frequency-domain σ within
     # the Monte Carlo interval, |σ_MC − σ_FD| ≤ 3.5 SE (SE from the spread of the members' σ², delta
@@ -96,6 +98,7 @@ def test_streamed_ensemble_rms_equals_frequency_domain_rms_section():
     assert res.status_counts()[0]["successful"] == 32
 
 
+@pytest.mark.slow  # long reproduction (≈9 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_gradient_of_ensemble_rms_matches_finite_differences_crn():
     # jax.grad of the ensemble-mean σ_θ² through the scan w.r.t. the torsional frequency vs central
     # differences with the same keys (common random numbers)
@@ -116,6 +119,7 @@ def test_gradient_of_ensemble_rms_matches_finite_differences_crn():
     assert g == pytest.approx(fd, rel=1e-4)
 
 
+@pytest.mark.slow  # long reproduction (≈7 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_per_member_status_and_chunking():
     # torsional divergence of LQS above U_div = sqrt(k_θ/(½ρB²C_M′)) ≈ 382 m/s (theory): the members at
     # 500 m/s diverge, those at 40 m/s are untouched and finite; results do not depend on chunking/padding
@@ -175,6 +179,7 @@ _SHARD_SCRIPT = textwrap.dedent(
 )
 
 
+@pytest.mark.slow  # long reproduction (≈11 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_sharded_ensemble_over_four_host_devices():
     # the same ensemble sharded over 4 (virtual CPU) devices equals the single-device result
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
@@ -183,6 +188,7 @@ def test_sharded_ensemble_over_four_host_devices():
     assert "SHARDED-OK 4" in out.stdout
 
 
+@pytest.mark.slow  # long reproduction (≈18 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_ensemble_rms_equals_frequency_domain_rms_span_model():
     # acceptance (multimode span case): a simply supported 400 m girder, 9 nodes, sine modes in y, z, θ
     # (the K17-like section properties), Davenport coherence along the span. Linear LQS model: the

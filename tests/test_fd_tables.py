@@ -241,6 +241,7 @@ def _case(tmp_path, name, axis, ea, ref, file):
     return tmp_path / name
 
 
+@pytest.mark.slow  # long reproduction (≈9 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_fds_about_mid_chord_equal_fds_shifted_by_hand(tmp_path):
     K = KTAB
     x_e = 3.0  # elastic axis 3 m downstream of mid-chord

@@ -272,6 +272,7 @@ def _fd(f, sys, get, idx, h):
     return (f(up) - f(dn)) / (2 * h)
 
 
+@pytest.mark.slow  # long reproduction (≈10 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_grad_and_vmap_fd_route(tab_system):
     """One vmapped value-and-grad over a batch of designs: values equal a loop, gradients equal central
     finite differences (rel 1e-5), and a design with NaN flutter derivatives is flagged on its own."""
@@ -500,10 +501,12 @@ def _check_hvp(ucr, n_dirs=2):
         assert np.linalg.norm(exact - fd) < 1e-6 * np.linalg.norm(exact), (exact, fd)
 
 
+@pytest.mark.slow  # long reproduction (≈9 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_hessian_vector_product_of_ucr_fd_route(tab_system):
     _check_hvp(lambda p: fl.flutter_speed(_scaled_system(tab_system, p), U_MAX).U_cr)
 
 
+@pytest.mark.slow  # long reproduction (≈10 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_hessian_vector_product_of_ucr_state_space_route():
     from jaxaero.forces.unsteady import LinearUnsteady
 
@@ -511,6 +514,7 @@ def test_hessian_vector_product_of_ucr_state_space_route():
     _check_hvp(lambda p: fl.flutter_speed(_scaled_system(base, p, lambda s: s.model), U_MAX).U_cr)
 
 
+@pytest.mark.slow  # long reproduction (≈9 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_divergence_speed_and_its_derivatives_are_exact():
     # theory: torsion-only LQS section, U_d = sqrt(2 k_θ / (ρ B² C_M')), so dU_d/dρ = −U_d/(2ρ) and
     # d²U_d/dρ² = 3 U_d/(4ρ²): the state-space root (det A(U) = 0, Newton) and its implicit first and
@@ -537,6 +541,7 @@ def test_divergence_speed_and_its_derivatives_are_exact():
 # ------------------------------------------------------------------ one state-space system, any model
 
 
+@pytest.mark.slow  # long reproduction (≈8 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_linear_model_system_equals_rational_and_quasi_steady_systems():
     # invariant: the state space assembled from a linear model's realisation (state_space(U)) is the
     # RationalSystem (Roger RFA, here R.T. Jones) and the QuasiSteadySystem (LQS, N = 0) of the same
@@ -593,6 +598,7 @@ def test_linear_model_system_vmaps_over_designs():
 # ----------------------------------------------------------------------------- root-finder failures
 
 
+@pytest.mark.slow  # long reproduction (≈7 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_non_convergence_is_a_status_not_an_exception(tab_system):
     # one Newton step from the sweep's interpolated seed cannot meet |Δy| ≤ 1e-11 (invariant of Newton
     # from an O(1e-3) seed error): status not_converged, NaN U_cr, inside jit and vmap; throw=True raises

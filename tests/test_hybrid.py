@@ -116,6 +116,7 @@ def test_sidebands_at_f_hf_plus_minus_f_lf():
         assert spectra[False][k] < 1e-5 * spectra[False][int(round(F_HF / 0.05))]
 
 
+@pytest.mark.slow  # long reproduction (≈7 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_hnl_flutter_equals_lu_flutter():
     # HNL (LF QS on the LF wind + LU on the motion) in steady wind: the time-domain response decays just
     # below and grows just above the LU flutter speed of the eigen analysis (independent computation:
@@ -151,6 +152,7 @@ def test_hnl_flutter_equals_lu_flutter():
     assert growth[0] < 0.95 and growth[1] > 1.05, (Ucr, growth)
 
 
+@pytest.mark.slow  # long reproduction (≈7 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_gradient_of_bs_statistic_matches_finite_differences():
     # d(mean-square HF moment)/d(rheological parameters) through the scan vs central differences
     wind = _lf_record(4.02, lambda t: U * np.tan(DALPHA * np.sin(2 * np.pi * F_LF * t)))

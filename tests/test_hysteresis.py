@@ -274,6 +274,7 @@ def test_turbulent_time_series_gives_the_hysteresis_model_the_exact_rates():
 # ------------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # long reproduction (≈9 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_amplitude_driven_instability_d10_section():
     # D10: U = 7 m/s, θm ≈ 3.5°, harmonic w at 0.7 Hz; w/V = 0.5° → small response, 1° → about ten
     # times larger.  Parameters CHOSEN (diana2010_demonstration), not fitted.  Invariants checked: the

@@ -81,6 +81,7 @@ def test_checkpointed_forced_run_equals_unchecked_run_and_its_gradient():
         run(model, 7, 5)
 
 
+@pytest.mark.slow  # long reproduction (≈7 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_checkpointed_coupled_run_equals_unchecked_run_and_its_gradient():
     """Coupled 2-DOF LQS section, 100 steps, chunks of 30 (3 + tail of 10): response and the gradient
     of a response loss with respect to the lift/moment slopes and the damping ratios."""
@@ -104,6 +105,7 @@ def test_checkpointed_coupled_run_equals_unchecked_run_and_its_gradient():
         np.testing.assert_allclose(a, b, rtol=1e-12)
 
 
+@pytest.mark.slow  # long reproduction (≈12 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_checkpointed_streaming_statistics_equal_unchecked_and_their_gradient():
     """Ensemble member statistics (jaxaero.ensemble.streaming_statistics): each Welch half-segment
     block under jax.checkpoint; σ, PSD and the gradient of the θ-PSD area ∫S_θθ with respect to the
@@ -161,6 +163,7 @@ def test_record_loop_inverts_the_force_model():
     np.testing.assert_allclose(lp.psi - A0, math.radians(3.5) * np.sin(2 * np.pi * F_HZ * t), atol=1e-14)
 
 
+@pytest.mark.slow  # long reproduction (≈15 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_noise_free_simulator_fit_equals_closed_form_profile_fit():
     """Torsional forced-motion and vertical-gust loops (D10 Figs. 7–9 kind), 8 records in one fit by
     each route (one vmapped group): β (3 × 7), c_D, c_L, c_M and ψ_threshold.  Both recover the truth,

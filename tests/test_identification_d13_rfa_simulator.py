@@ -73,6 +73,7 @@ def _multisine(dof, K, amplitude):
 K_TESTS = np.array([0.15, 0.4, 1.0, 2.5])  # reduced frequencies of every forced-motion run
 
 
+@pytest.mark.slow  # long reproduction (≈28 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_d13_rheology_from_time_domain_loops_at_three_mean_angles():
     """T_Mθ at three mean angles (3 angles × 8 element parameters = 24, their α-variation included)
     from three multi-sine forced torsion records (K = 0.15 … 2.5, 8 s each, start-up transient
@@ -121,6 +122,7 @@ def test_d13_rheology_from_time_domain_loops_at_three_mean_angles():
                                np.asarray(true_entry.transfer(jnp.asarray(KG), 0.05)), rtol=1e-9)
 
 
+@pytest.mark.slow  # long reproduction (≈17 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_lu_rfa_from_forced_loops_matches_fd_table_route():
     """Poles and matrices of R.T. Jones' two-lag flat-plate RFA (jaxaero.aero.rational.flat_plate_jones)
     from 8 forced heave/pitch records (K = 0.1 … 2, one speed, 6 s each), started from the FD route's

@@ -101,6 +101,7 @@ def test_itd_recovers_mqs_truth():
         assert np.all(np.isnan(est.fd_std))
 
 
+@pytest.mark.slow  # long reproduction (≈16 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_simulator_route_recovers_mqs_truth():
     """The same records, the eight MQS entries fitted through the simulator from zero (initial states fitted
     too): truth to ≤ 1e-8 (the fitted model is the generator), FDs to ≤ 1e-8."""
@@ -235,6 +236,7 @@ def test_simulator_rfa_route_on_frequency_dependent_section():
 # (c) noise: calibrated intervals of the simulator route
 
 
+@pytest.mark.slow  # long reproduction (≈10 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_noisy_free_decay_intervals_cover_truth():
     """MQS truth at 30 m/s, 3 % white noise on z and θ (of their RMS), 20 noise seeds, each fitted by the
     simulator route (same compiled program as the noise-free fits: only the data change).  At fixed K
@@ -269,6 +271,7 @@ def test_noisy_free_decay_intervals_cover_truth():
 # (d) buffeting record, known turbulent wind
 
 
+@pytest.mark.slow  # long reproduction (≈21 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_buffeting_record_recovers_mqs_truth():
     """A section at rest in turbulence (u, w: 8 % and 5 % of U, low-pass filtered white noise, known),
     forces = MQS truth (self-excited) + LST (static and buffeting, C_D = 0.05, C_L′ = 2π, C_M′ = π/2, held

@@ -52,6 +52,7 @@ def torsional_records(model, cases, samples_per_cycle=60, components=(0, 1, 2)):
 CASES = [(4.0, 2.0, 240), (8.0, 3.0, 240), (12.0, 4.0, 180)]  # two lengths: two vmapped groups
 
 
+@pytest.mark.slow  # long reproduction (≈15 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_noise_free_d10_fit_recovers_truth():
     """All 21 β, the moment element damping and the threshold from three forced-motion loops; start
     20 % off. Exact data → exact parameters (≤ 1e-6 relative, the issue's criterion)."""
@@ -72,6 +73,7 @@ def test_noise_free_d10_fit_recovers_truth():
         assert rep.residual_psd.shape == (rep.frequency_hz.size, 3)
 
 
+@pytest.mark.slow  # long reproduction (≈18 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_noisy_fit_intervals_are_calibrated():
     """Moment β row and c_M from noisy loops (2 % white noise), 50 noise seeds vmapped in one compiled
     call.  The model is linear in these parameters, so the Gauss–Newton covariance is exact and the
@@ -115,6 +117,7 @@ def test_noisy_fit_intervals_are_calibrated():
     assert np.all((np.std(z, axis=0) > 0.7) & (np.std(z, axis=0) < 1.35)), np.std(z, axis=0)
 
 
+@pytest.mark.slow  # long reproduction (≈19 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_free_decay_fit_with_initial_state():
     """Coupled route: structural damping ratios and the LQS lift/moment slopes of a flat-plate-like
     2-DOF section from free-decay records at two speeds, initial states fitted too (start 10 % off)."""

@@ -164,6 +164,7 @@ def _peaks(a):
     return pk / pk[0]
 
 
+@pytest.mark.slow  # long reproduction (≈6 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_minimax_theodorsen_beats_least_squares_and_vector_fitting():
     # 4 lags: the minimax fit's max error is below the least-squares fit's (same model, same data) and
     # below the real-pole vector-fitting baseline at equal order (benchmarks/rational.py; 0.00085 on the
@@ -191,6 +192,7 @@ def test_minimax_theodorsen_beats_least_squares_and_vector_fitting():
     assert _peaks(np.abs(np.asarray(ls.residuals)))[1] < 0.7
 
 
+@pytest.mark.slow  # long reproduction (≈8 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_minimax_theodorsen_two_lags_beats_jones():
     # REFERENCE_CASES: Jones' 2 lags reach 0.0145 on k ∈ [0.01, 10]; the minimax 2-lag fit (measured
     # 0.0068) is well below it and below the least-squares one (0.0109); its 3 largest peaks equioscillate.

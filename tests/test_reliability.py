@@ -199,6 +199,7 @@ def section_limit_state():
                                 "U", U_max=150.0, n_sweep=20, U_min=30.0)
 
 
+@pytest.mark.slow  # long reproduction (≈9 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_flutter_form_and_beta_sensitivity(section_limit_state):
     import equinox as eqx
 

@@ -224,6 +224,7 @@ def test_recovery_from_synthetic_targets():
     np.testing.assert_allclose(float(fit.transfer.at(0.05).k0), 1.2 + 2 * 0.05, rtol=1e-7)
 
 
+@pytest.mark.slow  # long reproduction (≈7 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_flat_plate_moment_fit_beats_jones():
     # T_Mθ = K²(A3* + iA2*) of the Theodorsen flat plate on K = 0.1–3 with order-0 (k0, c0, m0) + two
     # order-1 elements.  R.T. Jones' two-lag flat plate (jaxaero.aero.rational.flat_plate_jones) is a

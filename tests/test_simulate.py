@@ -89,6 +89,7 @@ def test_vmap_over_wind_speeds_equals_loop():
         np.testing.assert_allclose(batched[i], run(U), rtol=1e-12, atol=1e-15)
 
 
+@pytest.mark.slow  # long reproduction (≈6 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_unrolled_loop_gives_the_same_run_and_matrix_structure_the_same_as_modal():
     # invariants: unrolling the scan changes nothing but speed; a MatrixStructure with the diagonal
     # matrices of a ModalStructure (the general state-matrix path) gives the modal (diagonal) path's run

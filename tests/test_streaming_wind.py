@@ -164,6 +164,7 @@ def _section_gen(dt_w):
     return StreamingTurbulence(SPEC, COH, [0.0], dt=dt_w, f_max=2.0, filter_seconds=80.0, components=("u", "w"))
 
 
+@pytest.mark.slow  # long reproduction (≈14 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_streamed_statistics_equal_simulate_on_the_same_record():
     # independent: the streamed member's statistics equal simulate() driven by the same wind record
     # (materialised with the same block layout) + NumPy statistics.  Wind at dt/2 (exact RK4 stages) and
@@ -185,6 +186,7 @@ def test_streamed_statistics_equal_simulate_on_the_same_record():
         np.testing.assert_allclose(np.asarray(st.q_max)[0], q.max(axis=0), rtol=1e-8)
 
 
+@pytest.mark.slow  # long reproduction (≈7 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_streamed_ensemble_memory_does_not_grow_with_record():
     # XLA's buffer accounting of the compiled, vmapped member: temporaries for a 10× longer record are
     # the same (O(batch × (states + one block))), while the materialised generator's grow with the record
@@ -200,6 +202,7 @@ def test_streamed_ensemble_memory_does_not_grow_with_record():
     assert long <= 1.01 * short + 4096, (short, long)
 
 
+@pytest.mark.slow  # long reproduction (≈8 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_streamed_ensemble_gradient_matches_finite_differences():
     # jax.grad of the ensemble-mean σ_θ² through the streamed scan w.r.t. the torsional frequency vs central
     # differences with the same keys (common random numbers)
@@ -236,6 +239,7 @@ def test_streaming_bad_input():
         streaming_statistics(STRUCT, MODEL, wind, dt=0.05, n_steps=600, discard_steps=3, nperseg=128)
 
 
+@pytest.mark.slow  # long reproduction (≈10 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_cache_blocked_sub_batches_give_the_same_members():
     # invariant: running a chunk as sub-batches (tile) changes nothing per member
     g = _section_gen(0.1)

@@ -44,6 +44,15 @@ from .._validate import check_nonnegative, check_positive, check_shape, is_concr
 
 COMPONENTS = ("u", "v", "w")
 
+
+def ordered_components(components, where: str = "") -> tuple:
+    """The turbulence components asked for, as distinct entries of :data:`COMPONENTS` in its order
+    (``ValueError`` naming ``where`` otherwise)."""
+    comps = tuple(components)
+    if not comps or any(c not in COMPONENTS for c in comps) or len(set(comps)) != len(comps):
+        raise ValueError(f"{where}components must be distinct entries of {COMPONENTS}, got {components!r}")
+    return tuple(c for c in COMPONENTS if c in comps)
+
 __all__ = [
     "COMPONENTS",
     "AbstractSpectrum",

@@ -43,7 +43,7 @@ from jaxtyping import Array, Float, Int, PRNGKeyArray
 from .._validate import check_positive
 from .coherence import AbstractCoherence, coherence_matrix, node_positions
 from .deterministic import TimeSeriesWind
-from .spectra import COMPONENTS, AbstractSpectrum
+from .spectra import COMPONENTS, AbstractSpectrum, ordered_components
 
 __all__ = ["SpectralRepresentation", "factorise_psd_matrix"]
 
@@ -151,10 +151,7 @@ class SpectralRepresentation(eqx.Module):
                 f"{where}n_samples = {n_samples} exceeds the period n_nodes·n_fft = {self.n_nodes * self.n_fft} "
                 "samples of the double-indexed field; raise n_fft"
             )
-        comps = tuple(components)
-        if not comps or any(c not in COMPONENTS for c in comps) or len(set(comps)) != len(comps):
-            raise ValueError(f"{where}components must be distinct entries of {COMPONENTS}, got {components!r}")
-        self.components = tuple(c for c in COMPONENTS if c in comps)
+        self.components = ordered_components(components, where)
 
     # --- grid ------------------------------------------------------------------------------------
     @property

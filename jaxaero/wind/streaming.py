@@ -55,7 +55,7 @@ from jaxtyping import Array, Float, PRNGKeyArray
 from .._validate import check_positive
 from .coherence import AbstractCoherence, node_positions
 from .deterministic import AbstractWind
-from .spectra import COMPONENTS, AbstractSpectrum
+from .spectra import COMPONENTS, AbstractSpectrum, ordered_components
 
 __all__ = ["StreamingTurbulence", "TurbulenceStream", "BlockWind", "symmetric_psd_sqrt"]
 
@@ -153,10 +153,7 @@ class StreamingTurbulence(eqx.Module):
                 f"the Nyquist frequency 1/(2 dt) = {nyquist} Hz; use dt <= {0.5 / float(f_max)} s or lower f_max"
             )
         self.f_max = float(f_max)
-        comps = tuple(components)
-        if not comps or any(c not in COMPONENTS for c in comps) or len(set(comps)) != len(comps):
-            raise ValueError(f"{where}components must be distinct entries of {COMPONENTS}, got {components!r}")
-        self.components = tuple(c for c in COMPONENTS if c in comps)
+        self.components = ordered_components(components, where)
 
     @property
     def n_nodes(self) -> int:
