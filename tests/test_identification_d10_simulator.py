@@ -186,6 +186,7 @@ def test_noise_free_simulator_fit_equals_closed_form_profile_fit():
     np.testing.assert_allclose(fit.values["psi_threshold"], float(loops.psi_threshold), rtol=1e-6)
 
 
+@pytest.mark.slow  # long reproduction (≈14 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_noisy_simulator_fit_agrees_with_loop_fit_within_uncertainty():
     """Same noisy samples to both routes (white noise of 1 % of the coefficient scale, added to the
     measured forces at the matching force scale ½ρU²B·σ_C of each record, so both residuals weight the

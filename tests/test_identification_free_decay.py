@@ -181,6 +181,7 @@ def test_itd_on_frequency_dependent_section():
             assert abs(est.fd[i] - th[i]) <= (3 * zeta[1] + 0.02) * abs(th[i]), (U, i, est.fd[i], th[i])
 
 
+@pytest.mark.slow  # long reproduction (≈16 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_simulator_route_on_frequency_dependent_section():
     """The MQS fitted through the simulator to the same LU records.  A frequency-independent model cannot
     follow the aerodynamic lag modes (real eigenvalues −0.06 … −0.7 1/s, excited by the release), so the

@@ -129,6 +129,7 @@ def test_flutter_point_is_torsional_and_independently_a_root(case, table_result)
     assert abs(a2 / target - 1) < 0.05, (a2, target)
 
 
+@pytest.mark.slow  # long reproduction (≈11 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_lu_rfa_fit_reproduces_table_and_flutter(case, table_result):
     fit = case.rational_fit()
     K, fd = _table()
