@@ -30,6 +30,7 @@ T-year return value is U_T = μ − β ln(−ln(1 − 1/T)).
 
 from __future__ import annotations
 
+import abc
 import math
 
 import equinox as eqx
@@ -62,17 +63,21 @@ class AbstractMarginal(eqx.Module):
     """A one-dimensional distribution with ``from_normal(u)`` (x = F⁻¹(Φ(u))), ``to_normal(x)``,
     ``mean()``, ``std()`` and ``units`` (a static string)."""
 
+    @abc.abstractmethod
     def from_normal(self, u) -> Array:
-        raise NotImplementedError
+        """x = F⁻¹(Φ(u)): the physical value of the standard-normal score u (units of x)."""
 
+    @abc.abstractmethod
     def to_normal(self, x) -> Array:
-        raise NotImplementedError
+        """u = Φ⁻¹(F(x)): the standard-normal score of the physical value x."""
 
+    @abc.abstractmethod
     def mean(self) -> Array:
-        raise NotImplementedError
+        """The mean of x (units of x)."""
 
+    @abc.abstractmethod
     def std(self) -> Array:
-        raise NotImplementedError
+        """The standard deviation of x (units of x)."""
 
     def describe(self) -> str:
         fields = [f"{k}={float(getattr(self, k)):.6g}" for k in self.__dataclass_fields__ if k != "units"]

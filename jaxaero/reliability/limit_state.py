@@ -27,6 +27,7 @@ entry 1 of that array to the value; a trailing ``*`` (``"structure.modal_mass*"`
 
 from __future__ import annotations
 
+import abc
 import re
 
 import equinox as eqx
@@ -70,8 +71,9 @@ class AbstractLimitState(eqx.Module):
     def physical(self, u) -> dict:
         return self.variables.transform(u[: self.variables.dim])
 
+    @abc.abstractmethod
     def evaluate(self, u) -> Outcome:
-        raise NotImplementedError
+        """The :class:`Outcome` (g, the flutter status, …) at the standard-normal point u."""
 
     def __call__(self, u) -> Array:
         return self.evaluate(u).g
