@@ -20,6 +20,14 @@ Jacobian.  So the residual is solved in the guarded form r̃(y) = r(y) where r(y
 identical (with all its derivatives) wherever r is finite, and a harmless identity system where it is
 not.  A root whose last residual evaluation was not finite is reported as ``nonfinite``, so the guard
 never turns a non-root into a "converged" answer.
+
+**Derivatives of a root found without them** (:func:`implicit_root`).  Where many roots are solved without
+derivatives and one is kept (the lowest flutter crossing of :mod:`jaxaero.flutter.roots`), the kept root
+gets its derivatives from the same implicit-function rule directly, without a second Newton solve:
+``implicit_root`` is the identity in value and a ``custom_jvp`` whose rule is −(∂r/∂y)⁻¹ (∂r/∂θ)·θ̇ at
+the root, written in differentiable operations of the root itself (the rule calls ``implicit_root``
+again), so derivatives of every order are exact, as for :func:`newton_root`.  Nothing of it enters a
+program that is not differentiated.
 """
 
 from __future__ import annotations
@@ -36,7 +44,7 @@ from jaxtyping import Array, Int, PyTree
 
 from ._results import RESULTS, first_failure
 
-__all__ = ["RootSolution", "newton_root"]
+__all__ = ["RootSolution", "implicit_root", "newton_root"]
 
 
 class RootSolution(eqx.Module):
@@ -107,3 +115,42 @@ def _guarded(y, args):
     r = fn(y, fn_args)
     finite = _all_finite(r)
     return jnp.where(finite, r, y - y0), finite
+
+
+def implicit_root(fn: Callable[[Any, Any], Array], root: Array, args: PyTree) -> Array:
+    """``root`` (a root of ``fn(y, args) = 0``, found without derivatives) as the implicit function
+    y(args): the same value, with dy/dargs = −(∂fn/∂y)⁻¹ ∂fn/∂args at the root and every higher
+    derivative exact (module docstring).  ``root`` and ``fn(root, args)`` are 1-D arrays of one length;
+    derivatives flow to the floating-point arrays of ``args`` (``root`` itself carries none).  A singular
+    or non-finite Jacobian gives non-finite derivatives of that root only (no error: in a vmapped batch
+    the other designs keep theirs); the caller's status says whether ``root`` is a converged root."""
+    return _implicit(jax.lax.stop_gradient(root), args, fn=fn)
+
+
+@eqx.filter_custom_jvp
+def _implicit(root, args, *, fn):
+    return root
+
+
+@_implicit.def_jvp
+def _implicit_jvp(primals, tangents, *, fn):
+    root, args = primals
+    _, t_args = tangents
+    y = _implicit(root, args, fn=fn)  # the root as a differentiable function of args: exact higher orders
+    # differentiate with respect to exactly the leaves that carry a tangent (whatever their type: a
+    # Python float given to jax.grad arrives here as a non-array scalar with a tangent)
+    flat, treedef = jax.tree.flatten(args)
+    flat_t = treedef.flatten_up_to(t_args)
+    idx = [i for i, t in enumerate(flat_t) if t is not None]
+
+    def r_of(xs):
+        leaves = list(flat)
+        for i, x in zip(idx, xs):
+            leaves[i] = x
+        return fn(y, jax.tree.unflatten(treedef, leaves))
+
+    xs = [jnp.asarray(flat[i]) for i in idx]
+    ts = [jnp.asarray(flat_t[i], dtype=x.dtype) for i, x in zip(idx, xs)]
+    _, dr = jax.jvp(r_of, (xs,), (ts,))
+    J = jax.jacfwd(lambda z: fn(z, args))(y)
+    return y, -jnp.linalg.solve(J, dr)

@@ -92,3 +92,54 @@ def test_static_equilibrium_cubic_moment_and_non_convergence():
     assert one.status == RESULTS.not_converged
     with pytest.raises(Exception, match="did not converge"):
         static_equilibrium(st, model, U, max_steps=1)
+
+
+def _cubic_system(y, args):
+    # y0³ + a y0 − b = 0 and y1 − a b = 0 (a > 0: one real root y0, increasing in b)
+    a, b = args
+    return jnp.stack([y[0] ** 3 + a * y[0] - b, y[1] - a * b])
+
+
+def _cubic_root_numpy(a, b):
+    # independent root: numpy.roots of the cubic (the one real root), y1 = a b
+    r = np.roots([1.0, 0.0, a, -b])
+    return np.array([float(np.real(r[np.argmin(np.abs(np.imag(r)))])), a * b])
+
+
+def test_implicit_root_derivatives_of_every_order_without_a_solve():
+    # the root is found elsewhere (numpy, no derivatives); implicit_root adds the implicit-function
+    # derivatives: first derivatives vs the implicit function theorem in closed form, second derivatives
+    # vs central differences of the first; Python floats given to jax.grad are differentiated too
+    from jaxaero._roots import implicit_root
+
+    a0, b0 = 2.0, 3.0  # y0 = 1 (1 + 2 − 3 = 0)
+    y_star = jnp.asarray(_cubic_root_numpy(a0, b0))
+    assert abs(float(y_star[0]) - 1.0) < 1e-12
+
+    def y0_of(a, b):
+        return implicit_root(_cubic_system, y_star, (a, b))[0]
+
+    # implicit function theorem: dy/da = −y/(3y² + a), dy/db = 1/(3y² + a) at y = 1, a = 2
+    ga, gb = jax.grad(y0_of, argnums=(0, 1))(a0, b0)  # Python floats
+    assert abs(float(ga) + 0.2) < 1e-14 and abs(float(gb) - 0.2) < 1e-14
+    ga2, gb2 = jax.grad(y0_of, argnums=(0, 1))(jnp.asarray(a0), jnp.asarray(b0))
+    assert float(ga2) == float(ga) and float(gb2) == float(gb)
+    # second derivatives: central differences of the closed-form gradient along the exact root curve
+    def grad_closed(a, b):
+        y = _cubic_root_numpy(a, b)[0]
+        return np.array([-y / (3 * y**2 + a), 1 / (3 * y**2 + a)])
+
+    h = 1e-5
+    fd = np.stack([(grad_closed(a0 + h, b0) - grad_closed(a0 - h, b0)) / (2 * h),
+                   (grad_closed(a0, b0 + h) - grad_closed(a0, b0 - h)) / (2 * h)])
+    H = np.array(jax.hessian(y0_of, argnums=(0, 1))(jnp.asarray(a0), jnp.asarray(b0)))
+    np.testing.assert_allclose(H, fd, rtol=1e-8, atol=1e-10)
+    # vmap over designs: each lane its own derivative (the closed form at its own root)
+    a_s = jnp.asarray([1.0, 2.0, 4.0])
+    roots = jnp.asarray(np.stack([_cubic_root_numpy(float(a), b0) for a in a_s]))
+    g = jax.vmap(jax.grad(lambda a, y: implicit_root(_cubic_system, y, (a, b0))[0]))(a_s, roots)
+    np.testing.assert_allclose(np.asarray(g), [grad_closed(float(a), b0)[0] for a in a_s], rtol=1e-12)
+    # the value is the root given, bit for bit, and a program that is not differentiated holds no solve
+    assert float(jax.jit(y0_of)(a0, b0)) == float(y_star[0])
+    assert "_lu_solve" not in jax.jit(y0_of).lower(a0, b0).as_text()
+    assert "_lu_solve" in jax.jit(jax.grad(y0_of)).lower(a0, b0).as_text()

@@ -70,10 +70,23 @@ _P0, _Q0 = _asymptotic_coefficients(0)
 _P1, _Q1 = _asymptotic_coefficients(1)
 
 
-def _polyval(coeffs: np.ndarray, t: Array) -> Array:
-    out = jnp.full_like(t, coeffs[0])
+#: The four power series (J0, J1, Y0, Y1 in t = x²/4) and the four asymptotic polynomials (P0, Q0, P1, Q1
+#: in s = 1/x²) as the columns of one table each, evaluated together by :func:`_polyval_columns`.
+_SERIES = np.stack([_CJ0, _CJ1, _CY0, _CY1], axis=-1)
+_ASYM = np.stack([_P0, _Q0, _P1, _Q1], axis=-1)
+
+
+def _polyval_columns(coeffs: np.ndarray, t: Array) -> Array:
+    """Horner's rule for every column of ``coeffs`` (highest power first) at once: shape ``t.shape +
+    (columns,)``.  The same operations, in the same order, as one Horner evaluation per column, but one
+    vector multiply-add per power instead of one per column and power: the program (and its compile
+    time, which every flutter and buffeting program pays for each use of Theodorsen's or Sears'
+    function) is a quarter of the size."""
+    shape = t.shape + coeffs.shape[1:]
+    tt = jnp.broadcast_to(t[..., None], shape)
+    out = jnp.broadcast_to(jnp.asarray(coeffs[0], t.dtype), shape)
     for c in coeffs[1:]:
-        out = out * t + c
+        out = out * tt + jnp.broadcast_to(jnp.asarray(c, t.dtype), shape)
     return out
 
 
@@ -87,16 +100,18 @@ def _split(x: Array):
     return ax, small, xs, xl
 
 
-def _asym(xl: Array, nu: int):
-    """Hankel asymptotics: J = sqrt(2/(pi x)) (P cos chi - Q sin chi), Y = ... (P sin chi + Q cos chi)."""
-    p, q = (_P0, _Q0) if nu == 0 else (_P1, _Q1)
-    s = 1.0 / (xl * xl)
-    P = _polyval(p, s)
-    Q = _polyval(q, s) / xl
-    chi = xl - (0.5 * nu + 0.25) * np.pi
+def _asym(xl: Array):
+    """Hankel asymptotics for n = 0, 1: J_n = sqrt(2/(pi x)) (P_n cos chi_n - Q_n sin chi_n),
+    Y_n = sqrt(2/(pi x)) (P_n sin chi_n + Q_n cos chi_n), chi_n = x - (n/2 + 1/4) pi."""
+    pq = _polyval_columns(_ASYM, 1.0 / (xl * xl))
     amp = jnp.sqrt(2.0 / (np.pi * xl))
-    c, sn = jnp.cos(chi), jnp.sin(chi)
-    return amp * (P * c - Q * sn), amp * (P * sn + Q * c)
+    out = []
+    for nu in (0, 1):
+        P, Q = pq[..., 2 * nu], pq[..., 2 * nu + 1] / xl
+        chi = xl - (0.5 * nu + 0.25) * np.pi
+        c, sn = jnp.cos(chi), jnp.sin(chi)
+        out.append((amp * (P * c - Q * sn), amp * (P * sn + Q * c)))
+    return out
 
 
 @jax.jit
@@ -107,14 +122,14 @@ def _bessel01_impl(x):
     pos = xs > 0
     xs_safe = jnp.where(pos, xs, 1.0)
     log_half = jnp.log(0.5 * xs_safe)
-    j0s = _polyval(_CJ0, t)
-    j1s = 0.5 * xs * _polyval(_CJ1, t)
-    y0s = (2.0 / np.pi) * (log_half + _EULER_GAMMA) * j0s + _polyval(_CY0, t)
-    y1s = (2.0 / np.pi) * log_half * j1s - 2.0 / (np.pi * xs_safe) + 0.5 * xs * _polyval(_CY1, t)
+    series = _polyval_columns(_SERIES, t)
+    j0s = series[..., 0]
+    j1s = 0.5 * xs * series[..., 1]
+    y0s = (2.0 / np.pi) * (log_half + _EULER_GAMMA) * j0s + series[..., 2]
+    y1s = (2.0 / np.pi) * log_half * j1s - 2.0 / (np.pi * xs_safe) + 0.5 * xs * series[..., 3]
     y0s = jnp.where(pos, y0s, -jnp.inf)
     y1s = jnp.where(pos, y1s, -jnp.inf)
-    j0l, y0l = _asym(xl, 0)
-    j1l, y1l = _asym(xl, 1)
+    (j0l, y0l), (j1l, y1l) = _asym(xl)
     j0 = jnp.where(small, j0s, j0l)
     j1 = jnp.sign(x) * jnp.where(small, j1s, j1l)
     neg = x < 0

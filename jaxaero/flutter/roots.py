@@ -6,8 +6,9 @@ damping; then U_cr, ω_cr and the complex flutter mode v are the root of the bor
 
     E(U, ω) v = 0,    cᴴ v = 1          (c = seed mode; 2n + 2 real equations, 2n + 2 real unknowns)
 
-solved by ``optimistix.root_find`` (Newton, LU) with ``optimistix.ImplicitAdjoint``
-(:func:`jaxaero._roots.newton_root`).  E is the system's ``impedance``: (A(U) − iωI)/ω_ref for
+solved by ``optimistix.root_find`` (Newton, LU; :func:`jaxaero._roots.newton_root`) from every seed
+without derivatives, the lowest root then carrying the implicit-function derivatives
+(:func:`jaxaero._roots.implicit_root`).  E is the system's ``impedance``: (A(U) − iωI)/ω_ref for
 state-space systems, [−ω²M + iωC + K_s − Q_modal(U, ω)]/diag(K_s) with flutter derivatives.  Derivatives
 of U_cr come from the implicit function theorem, dy/dθ = −(∂r/∂y)⁻¹ ∂r/∂θ at the root, written in
 differentiable operations of the root, so **second derivatives are exact too** (Hessian–vector products
@@ -45,7 +46,7 @@ import numpy as np
 from jaxtyping import Array
 
 from .._results import RESULTS, first_failure, maybe_throw, status_message
-from .._roots import newton_root
+from .._roots import implicit_root, newton_root
 from .._validate import check_float64, concrete_or_none, fmt_value, traced_violations_as_nan
 from ..structure import AbstractStructure
 from .sweeps import crossing_candidates, unstable_at_first_speed
@@ -162,16 +163,15 @@ def _bordered_residual(y, args):
     return jnp.concatenate([jnp.real(r), jnp.imag(r), jnp.real(r2)[None], jnp.imag(r2)[None]])
 
 
-def _flutter_root(system, U0, om0, v0, max_steps, rtol, atol):
-    """Newton on the bordered system from the seed (U0, ω0, v0) (all without derivatives); the root's
-    derivatives w.r.t. ``system`` by the implicit function theorem.  Returns (U, ω, v, status)."""
-    n = v0.shape[0]
+def _seed_vector(U0, om0, v0):
+    """The unknown y = (U, ω, Re v, Im v) of the bordered system at a seed, and the border c (cᴴ v0 = 1)."""
     v0 = v0 / jnp.linalg.norm(v0)
-    c = jax.lax.stop_gradient(v0)  # cᴴ v0 = 1
-    y0 = jax.lax.stop_gradient(jnp.concatenate([jnp.stack([U0, om0]), jnp.real(v0), jnp.imag(v0)]))
-    sol = newton_root(_bordered_residual, y0, (system, c), rtol=rtol, atol=atol, max_steps=max_steps)
-    y = sol.value
-    return y[0], y[1], y[2 : 2 + n] + 1j * y[2 + n :], sol.status
+    y0 = jnp.concatenate([jnp.stack([U0, om0]), jnp.real(v0), jnp.imag(v0)])
+    return jax.lax.stop_gradient(y0), jax.lax.stop_gradient(v0)
+
+
+def _split(y, n):
+    return y[0], y[1], y[2 : 2 + n] + 1j * y[2 + n :]
 
 
 def _normalise_mode(v):
@@ -215,9 +215,10 @@ def flutter_speed(
     3. Solve E(U, ω) v = 0, cᴴv = 1 by Newton from every seed (optimistix, vmapped, no derivatives; at
        most ``max_steps`` steps, tolerances ``rtol``/``atol`` on the step and ``atol`` on the scaled
        residual).  Every converged root (ω > 0, U ≥ U_min) is an exact zero-damping point, so the lowest
-       is the first flutter crossing; it is solved once more with derivatives (Newton from the root: one
-       or two steps), of every order by the implicit function theorem.  If no seed converges, the status
-       is that of the plain Newton solve from the lowest seed.
+       is the first flutter crossing; its derivatives (every order) come from the implicit function theorem
+       at that root (:func:`jaxaero._roots.implicit_root`: no second solve, and nothing of it in a program
+       that is not differentiated).  If no seed converges, the status is that of the Newton solve from
+       the lowest seed.
     4. Static divergence (the system's ``divergence``; ``check_divergence``) and the status (module
        docstring).  ``throw=True`` raises (``eqx.error_if``, also under ``jit``) unless the status is
        successful; ``throw=False`` (default) returns it, so a vmapped batch reports per design.
@@ -279,9 +280,15 @@ class _Seeds(eqx.Module):
 
 
 class _Roots(eqx.Module):
+    """Newton solutions from every seed: the solution vector ``y`` of the bordered system, its border
+    ``c``, the solver's ``status`` and ``ok`` (a usable root: converged, ω > 0, U ≥ U_min)."""
+
     U: Array
     omega: Array
     v: Array
+    y: Array
+    c: Array
+    status: RESULTS
     ok: Array
 
 
@@ -307,12 +314,19 @@ def _seeds(Us, eigenvalues, vectors, cand, branches, m, U_max, w_ref) -> _Seeds:
     return _Seeds(U_seed, om, v, ck, branches[cb], c_br, c_ex)
 
 
-def _solve_seeds(solve, seeds: _Seeds, U_lo) -> _Roots:
-    """Newton from every seed (vmapped); ``ok``: converged to a root with ω > 0 at a speed ≥ U_lo."""
-    U, om, v, status = jax.vmap(solve)(seeds.U, seeds.omega, seeds.v)
+def _solve_seeds(system, seeds: _Seeds, U_lo, max_steps, rtol, atol) -> _Roots:
+    """Newton from every seed (vmapped, without derivatives: ``system`` is the stop-gradient one)."""
+
+    def solve(U0, om0, v0):
+        y0, c = _seed_vector(U0, om0, v0)
+        sol = newton_root(_bordered_residual, y0, (system, c), rtol=rtol, atol=atol, max_steps=max_steps)
+        return sol.value, c, sol.status
+
+    y, c, status = jax.vmap(solve)(seeds.U, seeds.omega, seeds.v)
+    U, om, v = jax.vmap(lambda z: _split(z, seeds.v.shape[1]))(y)
     ok = (status._value == RESULTS.successful._value) & jnp.isfinite(U) & (om > 0) & (U >= U_lo * (1 - 1e-9)) \
         & seeds.exists
-    return _Roots(U, om, v, ok)
+    return _Roots(U, om, v, y, c, status, ok)
 
 
 @eqx.filter_jit
@@ -360,20 +374,17 @@ def _flutter_speed(
         cw = _seeds(Uw, ex.sweep.eigenvalues, ex.vectors, crossing_candidates(Uw, ex.sweep.damping_ratio, ex.valid),
                     branches, 2, U_max, w_ref)
         c1 = jax.tree.map(lambda x, y: jnp.concatenate([x, y]), c1, cw)
-    r1 = _solve_seeds(lambda u, o, v: _flutter_root(sys_ng, u, o, v, max_steps, rtol, atol), c1, U_lo)
+    r1 = _solve_seeds(sys_ng, c1, U_lo, max_steps, rtol, atol)
     any_conv = jnp.any(r1.ok)
     i = jnp.where(any_conv, jnp.argmin(jnp.where(r1.ok, r1.U, jnp.inf)), 0)  # none: the lowest seed (plain Newton)
     found = jnp.any(c1.bracketed) | any_conv
     k, b = c1.k[i], c1.branch[i]
-    # the chosen root again, with derivatives (Newton from the converged root: one or two steps)
-    U0 = jnp.where(any_conv, r1.U[i], c1.U[i])
-    om0 = jnp.where(any_conv, r1.omega[i], c1.omega[i])
-    v0 = jnp.where(any_conv, r1.v[i], c1.v[i])
-    v0 = jnp.where(jnp.all(jnp.isfinite(v0)) & (jnp.linalg.norm(v0) > 0), v0, jnp.ones_like(v0))
-    U0 = jnp.where(found, U0, U_max)
-    om0 = jnp.where(found & (om0 > 0), om0, w_ref)
-    U_cr, om_cr, v, root_status = _flutter_root(system, U0, om0, v0, max_steps, rtol, atol)
-    conv = (root_status == RESULTS.successful) & jnp.isfinite(U_cr) & (U_cr > 0) & (om_cr > 0)
+    # the chosen root as the implicit function of the system: its value is the Newton solution, its
+    # derivatives (every order) come from the implicit function theorem; no second solve
+    y = implicit_root(_bordered_residual, r1.y[i], (system, r1.c[i]))
+    U_cr, om_cr, v = _split(y, c1.v.shape[1])
+    U0 = jnp.where(found, jnp.where(any_conv, r1.U[i], c1.U[i]), U_max)
+    conv = (r1.status._value[i] == RESULTS.successful._value) & jnp.isfinite(U_cr) & (U_cr > 0) & (om_cr > 0)
     found = found & ~(conv & (U_cr > U_max))
     # non-finite values matter up to the bracket (after a crossing, branches may legitimately degenerate)
     upto = jnp.arange(n_sweep) <= jnp.where(found, k + 1, n_sweep)
