@@ -105,3 +105,43 @@ def test_flutter_program_has_no_host_callback():
         text = eqx.filter_jit(_aot.flutter_solve(40)).lower((system, jnp.asarray(100.0))).as_text()
     assert "while" in text  # the solve itself is in the text (its Newton iteration)
     assert "callback" not in text
+
+
+def test_cli_compiles_with_the_elemental_emitters_in_its_own_process_only():
+    # a fresh process: main() adds the flag before XLA starts; a user's own setting of it is kept; after
+    # JAX has started (this pytest process) nothing changes, so in-process calls use the library's programs
+    code = ("import os; from jaxaero.cli import _set_compile_flags; _set_compile_flags(); "
+            "print(os.environ.get('XLA_FLAGS'))")
+    env = _env()
+    env.pop("XLA_FLAGS", None)
+    fresh = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert fresh.stdout.split() == ["--xla_cpu_use_fusion_emitters=false"], fresh.stderr[-2000:]
+    own = subprocess.run([sys.executable, "-c", code], env=dict(env, XLA_FLAGS="--xla_cpu_use_fusion_emitters=true"),
+                         capture_output=True, text=True, timeout=120)
+    assert own.stdout.split() == ["--xla_cpu_use_fusion_emitters=true"], own.stderr[-2000:]
+    from jaxaero.cli import _set_compile_flags
+
+    jnp.zeros(1).block_until_ready()  # XLA has started in this process
+    before = os.environ.get("XLA_FLAGS")
+    _set_compile_flags()
+    assert os.environ.get("XLA_FLAGS") == before
+
+
+def test_cli_flutter_equals_the_library_to_rounding(tmp_path):
+    # the CLI process compiles with other emitters (jaxaero.cli docstring): its U_cr and f_cr equal the
+    # library's flutter_speed in this process to rounding (the IABSE case and the tacoma state-space case,
+    # whose last bits the emitters change)
+    import json
+
+    from jaxaero import flutter as fl
+    from jaxaero.cli.flutter import _system
+    from jaxaero.io import load_case
+
+    for case_name, method in (("iabse-1.1a", "pk"), ("tacoma-mataich2025", "state-space")):
+        out = _run(["flutter", case_name, "--method", method, "--json"], _env(JAXAERO_NO_CACHE="1"))
+        assert out.returncode == 0, out.stderr[-2000:]
+        cli = json.loads(out.stdout)
+        case = load_case(case_name)
+        r = fl.flutter_speed(_system(case, method, None), cli["U_max"])
+        assert abs(cli["U_cr"] - float(r.U_cr)) <= 1e-13 * float(r.U_cr)
+        assert abs(cli["f_cr"] - float(r.f_cr)) <= 1e-13 * float(r.f_cr)
