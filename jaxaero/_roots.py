@@ -38,8 +38,6 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import lineax as lx
-import optimistix as optx
 from jaxtyping import Array, Int, PyTree
 
 from ._results import RESULTS, first_failure
@@ -77,6 +75,9 @@ def newton_root(
     Works under ``jit``/``vmap``; failures go into ``status``.  ``y`` and ``fn(y, args)`` must be arrays of
     the same shape (the non-finite guard of the module docstring).
     """
+    import lineax as lx  # imported here: a CLI run that loads a kept program never traces a solve
+    import optimistix as optx
+
     y0 = jax.lax.stop_gradient(y0)
     solver = optx.Newton(rtol=rtol, atol=atol, linear_solver=lx.LU())
     options = {}

@@ -21,10 +21,13 @@ case masses are per unit length and forces per unit length integrate to themselv
 
 from __future__ import annotations
 
+import functools
+
 import abc
 import warnings
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
@@ -329,29 +332,36 @@ def section_model(
     index = {"y": 0, "z": 1, "t": 2}
     if not dofs or any(d not in index for d in dofs) or len(set(dofs)) != len(dofs):
         raise ValueError(f"section_model: dofs must be distinct letters from 'yzt', got {dofs!r}")
+    masses, freq, zeta = _section_arrays(mass, inertia, frequency_hz, damping_ratio, dofs)
+    shapes = np.zeros((1, 3, len(dofs)))
+    for i, d in enumerate(dofs):
+        shapes[0, index[d], i] = 1.0
+    return ModalStructure(masses, freq, zeta, shapes, weights=jnp.asarray([span], dtype=float))
+
+
+@functools.partial(jax.jit, static_argnames="dofs")
+def _section_arrays(mass, inertia, frequency_hz, damping_ratio, dofs):
+    """(modal masses, frequencies, damping ratios) of :func:`section_model`, in ``dofs`` order: one
+    compiled program (a concrete call would otherwise dispatch a dozen one-operation programs)."""
     n = len(dofs)
-    translational = [d for d in dofs if d != "t"]
+    translational = [i for i, d in enumerate(dofs) if d != "t"]
     mass = jnp.atleast_1d(jnp.asarray(mass, dtype=float))
     if mass.shape[0] == 1:
         mass = jnp.broadcast_to(mass, (len(translational),))
     elif mass.shape[0] == n:
-        mass = mass[jnp.array([i for i, d in enumerate(dofs) if d != "t"], dtype=int)]
+        mass = mass[np.array(translational, dtype=int)]
     elif mass.shape[0] != len(translational):
         raise ValueError(
             f"section_model: mass must be a scalar or one value per translational DOF "
             f"({len(translational)} for dofs={dofs!r}), got {mass.shape[0]} values"
         )
     it = iter(range(len(translational)))
-    entries = [jnp.asarray(inertia, dtype=float) if d == "t" else mass[next(it)] for d in dofs]
-    masses = jnp.stack(entries)
+    masses = jnp.stack([jnp.asarray(inertia, dtype=float) if d == "t" else mass[next(it)] for d in dofs])
     freq = jnp.atleast_1d(jnp.asarray(frequency_hz, dtype=float))
     if freq.shape != (n,):
         raise ValueError(f"section_model: frequency_hz: expected {n} values for dofs={dofs!r}, got {freq.shape[0]}")
     zeta = jnp.broadcast_to(jnp.asarray(damping_ratio, dtype=float), (n,))
-    shapes = np.zeros((1, 3, n))
-    for i, d in enumerate(dofs):
-        shapes[0, index[d], i] = 1.0
-    return ModalStructure(masses, freq, zeta, shapes, weights=jnp.array([span], dtype=float))
+    return masses, freq, zeta
 
 
 def typical_section(
