@@ -21,9 +21,8 @@ case masses are per unit length and forces per unit length integrate to themselv
 
 from __future__ import annotations
 
-import functools
-
 import abc
+import functools
 import warnings
 
 import equinox as eqx

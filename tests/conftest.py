@@ -29,6 +29,20 @@ jax.config.update("jax_enable_x64", True)
 # the command in subprocesses with a temporary cache directory, tests/test_cli_cache.py)
 os.environ.setdefault("JAXAERO_NO_CACHE", "1")
 
+# One persistent XLA compilation cache for the test session, shared by the xdist workers and by the slow
+# pass that CI runs after the default one: a program that several tests (or both workers) compile is
+# compiled once, and a second local run loads most programs instead of compiling them.  JAX keys every
+# entry by the program, the compile options and the jax/jaxlib versions, so an entry is never reused for
+# anything else.  ``JAXAERO_TEST_CACHE_DIR`` chooses the directory (default ``.pytest-xla-cache`` at the
+# repository root); ``JAXAERO_TEST_CACHE_DIR=0`` turns it off.  Subprocesses (the CLI's own cache tests,
+# notebooks) do not inherit it: it is set in this process's config, not in the environment.
+_TEST_CACHE = os.environ.get("JAXAERO_TEST_CACHE_DIR",
+                             os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                          ".pytest-xla-cache"))
+if _TEST_CACHE.strip() not in ("", "0"):
+    jax.config.update("jax_compilation_cache_dir", _TEST_CACHE)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+
 _STRICT_CHECKS = ("rank", "dtype", "jaxtyping")
 _DEFAULT_CHECKS = ("rank", "jaxtyping")  # dtype: see the module docstring
 

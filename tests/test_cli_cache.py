@@ -127,6 +127,7 @@ def test_cli_compiles_with_the_elemental_emitters_in_its_own_process_only():
     assert os.environ.get("XLA_FLAGS") == before
 
 
+@pytest.mark.slow
 def test_cli_flutter_equals_the_library_to_rounding(tmp_path):
     # the CLI process compiles with other emitters (jaxaero.cli docstring): its U_cr and f_cr equal the
     # library's flutter_speed in this process to rounding (the IABSE case and the tacoma state-space case,

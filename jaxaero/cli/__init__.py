@@ -125,6 +125,9 @@ def _enable_compilation_cache(no_cache: bool) -> None:
         jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    from . import _aot
+
+    _aot.ENABLED = True
 
 
 #: XLA flags the CLI sets for its own process (module docstring, "Compilation").

@@ -49,10 +49,16 @@ def _source_hash() -> str:
 _IN_PROCESS: dict = {}
 
 
+#: Whether :func:`jaxaero.cli.main` turned the CLI's caches on for this process (``--no-cache`` and
+#: ``JAXAERO_NO_CACHE=1`` leave it off; a compilation cache set up by someone else, e.g. a test session,
+#: does not turn it on).
+ENABLED = False
+
+
 def _directory() -> pathlib.Path | None:
-    """Where the exported programs live: next to the compilation cache; None when it is off."""
+    """Where the exported programs live: next to the compilation cache; None when the CLI's caches are off."""
     cache = jax.config.jax_compilation_cache_dir
-    return None if not cache else pathlib.Path(cache) / "exported"
+    return None if not (ENABLED and cache) else pathlib.Path(cache) / "exported"
 
 
 def _key(tag: str, static, treedef, leaves, options) -> str:
