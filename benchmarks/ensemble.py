@@ -23,7 +23,9 @@ the scan (:class:`jaxaero.wind.streaming.StreamingTurbulence`, samples every ``-
 5. The acceptance cases, each in a fresh subprocess (peak resident memory ``VmHWM`` of that process,
    JAX start-up ≈ 0.22 GiB and XLA compilation ≈ 0.15–0.25 GiB included): ``--members`` (1,000) × ``--duration``
    (600 s) and ``--members`` × ``--long-duration`` (3,600 s), chunk ``--chunk`` (64); statistics over whole
-   Welch half-segments covering the duration after a discarded start of 4,096 steps.
+   Welch half-segments covering the duration after a discarded start of 4,096 steps; the 600 s case once
+   more compiled as the ``jaxaero`` CLI compiles (``jaxaero.cli.COMPILE_FLAGS``, XLA:CPU's elemental
+   emitters: less compile memory), reported as ``peak_mem_gib_cli_flags``.
 
 Last line: ``RESULT ensemble steps_per_second=… speedup_vs_numpy_best=… roofline_fraction=…
 peak_mem_gib=… peak_mem_gib_3600s=… speedup_vs_numpy=… …`` (steps_per_second: best of the sweep;
@@ -288,10 +290,14 @@ def child(args):
                                      statuses=res.status_counts()[0], peak_mem_gib=peak_mem_gib())))
 
 
-def run_child(args, duration):
+def run_child(args, duration, xla_flags=None):
+    """One acceptance case in a fresh process; ``xla_flags`` (a dict) are added to its ``XLA_FLAGS``."""
     cmd = [sys.executable, os.path.abspath(__file__), "--child", "--members", str(args.members), "--duration",
            str(duration), "--dt", str(args.dt), "--chunk", str(args.chunk), "--wind-every", str(args.wind_every)]
-    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    env = dict(os.environ)
+    if xla_flags:
+        env["XLA_FLAGS"] = " ".join([env.get("XLA_FLAGS", ""), *(f"--{k}={v}" for k, v in xla_flags.items())]).strip()
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
     line = [ln for ln in out.stdout.splitlines() if ln.startswith("CHILD ")][-1]
     return json.loads(line[6:])
 
@@ -304,7 +310,9 @@ def main():
     ap.add_argument("--dt", type=float, default=0.01)
     ap.add_argument("--wind-every", type=int, default=4, help="steps per wind sample (wind dt = this × dt)")
     ap.add_argument("--batches", default="1,16,256,1024,4096")
-    ap.add_argument("--sweep-steps", type=int, default=8192)
+    # 65,536 steps = 655 s at dt 0.01 s, the length of a 600 s buffeting record: a much shorter sweep record
+    # (8,192 steps = 82 s) spends as many steps warming up the 82 s wind filter as it simulates
+    ap.add_argument("--sweep-steps", type=int, default=65536)
     ap.add_argument("--numpy-batches", default="16,64,256,1024,4096")
     ap.add_argument("--numpy-steps", type=int, default=400)
     ap.add_argument("--chunk", type=int, default=64)
@@ -379,10 +387,19 @@ def main():
     print(f"{args.members} members x {acc_l['n_steps']} steps: wall {acc_l['wall']:.1f} s, {acc_l['rate']:.4g} "
           f"steps/s; sigma = {acc_l['sigma']} +- {acc_l['half']}; peak RSS {acc_l['peak_mem_gib']:.3f} GiB")
 
+    # the same 600 s case compiled as the jaxaero CLI compiles (jaxaero.cli.COMPILE_FLAGS: XLA:CPU's elemental
+    # emitters, whose compilations need less memory)
+    from jaxaero.cli import COMPILE_FLAGS
+
+    acc_c = run_child(args, args.duration, COMPILE_FLAGS)
+    print(f"the 600 s case with the CLI's XLA flags {COMPILE_FLAGS}: wall {acc_c['wall']:.1f} s incl. compile, "
+          f"peak RSS {acc_c['peak_mem_gib']:.3f} GiB; sigma = {acc_c['sigma']}")
+
     print(
         f"RESULT ensemble steps_per_second={best:.4g} speedup_vs_numpy_best={best / np_rate:.3g} "
         f"roofline_fraction={frac:.3g} peak_mem_gib={acc['peak_mem_gib']:.3f} "
-        f"peak_mem_gib_3600s={acc_l['peak_mem_gib']:.3f} speedup_vs_numpy={acc['rate'] / np_rate:.3g} "
+        f"peak_mem_gib_3600s={acc_l['peak_mem_gib']:.3f} peak_mem_gib_cli_flags={acc_c['peak_mem_gib']:.3f} "
+        f"acceptance_3600s_steps_per_second={acc_l['rate']:.4g} speedup_vs_numpy={acc['rate'] / np_rate:.3g} "
         f"best_batch={best_b} numpy_best_batch={np_lqs_b} numpy_steps_per_second={np_rate:.4g} "
         f"qs_steps_per_second={qs_rate:.4g} qs_speedup_vs_numpy_best={qs_rate / np_qs_rate:.3g} "
         f"numpy_qs_best_batch={np_qs_b} attainable_gflops={peak / 1e9:.3g} flops_per_step={fl_lqs:.0f} "
