@@ -36,7 +36,8 @@ user through JAX's own ``JAX_COMPILATION_CACHE_DIR`` is respected.
 Compilation (issue #17): a command compiles each of its programs once and runs it once or a few times, so
 the CLI compiles for compile time: when it starts a fresh process it sets XLA:CPU's
 ``--xla_cpu_use_fusion_emitters=false`` (the elemental emitters instead of the MLIR fusion emitters) in
-``XLA_FLAGS`` — the flutter program of ``jaxaero flutter`` compiles in 38 % less time and runs as fast.
+``XLA_FLAGS`` — the flutter program of ``jaxaero flutter`` compiles in 38 % less time and runs as fast —
+and compiles that program without LLVM's optimisation passes (:data:`jaxaero.cli._aot.FLUTTER_COMPILER_OPTIONS`).
 Results agree with the library's own programs to rounding (the two emitters evaluate some
 transcendental functions differently in the last bits).  A ``xla_cpu_use_fusion_emitters`` setting of
 the user's own in ``XLA_FLAGS`` is kept, and an in-process call of :func:`main` after JAX has started

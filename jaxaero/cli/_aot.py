@@ -91,12 +91,19 @@ def _write(path: pathlib.Path, exported) -> None:
             pathlib.Path(tmp).unlink(missing_ok=True)
 
 
-def exported_call(tag: str, fn, args, options=()):
+#: XLA options of the flutter program of ``jaxaero flutter`` (on top of :data:`jaxaero.cli.COMPILE_FLAGS`): a
+#: command solves once, so LLVM's optimisation passes cost more than they save — the program compiles in
+#: 0.7 s less and one solve takes 7 instead of 4 ms; the same U_cr to rounding (tests/test_cli_cache.py).
+FLUTTER_COMPILER_OPTIONS = {"xla_backend_optimization_level": 0}
+
+
+def exported_call(tag: str, fn, args, options=(), compiler_options=None):
     """``fn(args)`` through a kept ahead-of-time program (module docstring).
 
     ``fn(args)`` must return a tuple of arrays; ``args`` is any pytree (equinox modules included): its
     array leaves are the program's inputs, everything else is baked into the program (and the key).
-    ``options`` (hashable by ``repr``) must hold every other value ``fn`` closes over.
+    ``options`` (hashable by ``repr``) must hold every other value ``fn`` closes over; ``compiler_options``
+    (a dict of XLA options) are passed to the compilation (JAX's compilation cache keys them).
     """
     dyn, static = eqx.partition(args, eqx.is_array)
     leaves, treedef = jax.tree_util.tree_flatten(dyn)
@@ -107,9 +114,10 @@ def exported_call(tag: str, fn, args, options=()):
     directory = _directory()
     key = _key(tag, static, treedef, leaves, options)
     if directory is None:  # no cache: one jitted program per key and process (a second call reuses it)
-        program = _IN_PROCESS.get(("jit", key))
+        program = _IN_PROCESS.get(("jit", key, repr(compiler_options)))
         if program is None:
-            program = _IN_PROCESS[("jit", key)] = jax.jit(kept_program)
+            program = jax.jit(kept_program, compiler_options=compiler_options)
+            _IN_PROCESS[("jit", key, repr(compiler_options))] = program
         return program(*leaves)
     path = directory / f"{tag}-{key}.jaxexport"
     exported = _IN_PROCESS.get(("exported", str(path)))
@@ -123,7 +131,14 @@ def exported_call(tag: str, fn, args, options=()):
         exported = jax.export.export(jax.jit(kept_program))(*shapes)
         _write(path, exported)
     _IN_PROCESS[("exported", str(path))] = exported
-    return exported.call(*leaves)
+    call = _IN_PROCESS.get(("call", str(path), repr(compiler_options)))
+    if call is None:
+        def call_exported(*xs):
+            return exported.call(*xs)
+
+        call = _IN_PROCESS[("call", str(path), repr(compiler_options))] = jax.jit(
+            call_exported, compiler_options=compiler_options)
+    return call(*leaves)
 
 
 def flutter_solve(n_sweep: int):
@@ -151,7 +166,8 @@ def flutter_speed(system, U_max, *, n_sweep: int):
     fl.roots._check_sweep_arguments("flutter_speed", U_max, None, n_sweep)
     with traced_violations_as_nan():
         U_cr, om, mode, branch, Ud, code, B = exported_call(
-            "flutter_speed", flutter_solve(n_sweep), (system, jnp.asarray(U_max, dtype=float)), options=(n_sweep,))
+            "flutter_speed", flutter_solve(n_sweep), (system, jnp.asarray(U_max, dtype=float)), options=(n_sweep,),
+            compiler_options=FLUTTER_COMPILER_OPTIONS)
     U_cr, om, mode, branch, Ud, code, B = (np.asarray(x) for x in (U_cr, om, mode, branch, Ud, code, B))
     return HostFlutterResult(U_cr=U_cr, omega_cr=om, mode=mode, branch=branch, U_divergence=Ud, B=B,
                              status=eqx.tree_at(lambda item: item._value, RESULTS.successful, code))
