@@ -10,10 +10,12 @@ Baseline (the wawi approach): step U by 1 m/s from 5 m/s; at each speed, p-k ite
 (``scipy.linalg.eig`` of the 2n state matrix, FDs at K = Bω/U, until |Δω| < 1e-6 ω, at most 30); when a mode's damping
 turns negative, bisect U to 1e-4 m/s.  No derivatives.
 
-jaxaero: ``flutter_speed`` (40-point CMBM seeding sweep + Newton on the bordered flutter determinant,
-``optimistix.root_find`` with ``ImplicitAdjoint``), jitted, timed after compilation; U_cr + full gradient
+jaxaero: ``flutter_speed`` (40-point CMBM seeding sweep + Newton on the bordered flutter determinant from
+every seed, ``optimistix.root_find``; the kept root carries implicit-function derivatives,
+``jaxaero._roots.implicit_root``), jitted, timed after compilation; U_cr + full gradient
 (``filter_value_and_grad`` over every array of the system); a Hessian–vector product of U_cr over every
-array (forward-over-reverse through the implicit adjoint); 1,000 designs (torsional frequency) by ``vmap``.
+array (forward-over-reverse through the implicit-function rule); 1,000 designs (torsional frequency) by
+``vmap``.
 
 Last line: ``RESULT flutter speedup_vs_baseline=… grad_overhead=… vmap1000_seconds=… baseline_12mode_seconds=…``
 (speedup: the smaller of the 2-mode and 12-mode ratios; grad_overhead: the larger ratio).
