@@ -122,7 +122,7 @@ def test_implicit_root_derivatives_of_every_order_without_a_solve():
     # implicit function theorem: dy/da = −y/(3y² + a), dy/db = 1/(3y² + a) at y = 1, a = 2
     ga, gb = jax.grad(y0_of, argnums=(0, 1))(a0, b0)  # Python floats
     assert abs(float(ga) + 0.2) < 1e-14 and abs(float(gb) - 0.2) < 1e-14
-    ga2, gb2 = jax.grad(y0_of, argnums=(0, 1))(jnp.asarray(a0), jnp.asarray(b0))
+    ga2, gb2 = jax.jit(jax.grad(y0_of, argnums=(0, 1)))(jnp.asarray(a0), jnp.asarray(b0))
     assert float(ga2) == float(ga) and float(gb2) == float(gb)
     # second derivatives: central differences of the closed-form gradient along the exact root curve
     def grad_closed(a, b):
@@ -132,12 +132,12 @@ def test_implicit_root_derivatives_of_every_order_without_a_solve():
     h = 1e-5
     fd = np.stack([(grad_closed(a0 + h, b0) - grad_closed(a0 - h, b0)) / (2 * h),
                    (grad_closed(a0, b0 + h) - grad_closed(a0, b0 - h)) / (2 * h)])
-    H = np.array(jax.hessian(y0_of, argnums=(0, 1))(jnp.asarray(a0), jnp.asarray(b0)))
+    H = np.array(jax.jit(jax.hessian(y0_of, argnums=(0, 1)))(jnp.asarray(a0), jnp.asarray(b0)))
     np.testing.assert_allclose(H, fd, rtol=1e-8, atol=1e-10)
     # vmap over designs: each lane its own derivative (the closed form at its own root)
     a_s = jnp.asarray([1.0, 2.0, 4.0])
     roots = jnp.asarray(np.stack([_cubic_root_numpy(float(a), b0) for a in a_s]))
-    g = jax.vmap(jax.grad(lambda a, y: implicit_root(_cubic_system, y, (a, b0))[0]))(a_s, roots)
+    g = jax.jit(jax.vmap(jax.grad(lambda a, y: implicit_root(_cubic_system, y, (a, b0))[0])))(a_s, roots)
     np.testing.assert_allclose(np.asarray(g), [grad_closed(float(a), b0)[0] for a in a_s], rtol=1e-12)
     # the value is the root given, bit for bit, and a program that is not differentiated holds no solve
     assert float(jax.jit(y0_of)(a0, b0)) == float(y_star[0])
