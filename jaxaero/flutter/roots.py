@@ -280,16 +280,18 @@ class _Seeds(eqx.Module):
 
 
 class _Roots(eqx.Module):
-    """Newton solutions from every seed: the solution vector ``y`` of the bordered system, its border
-    ``c``, the solver's ``status`` and ``ok`` (a usable root: converged, ω > 0, U ≥ U_min)."""
+    """Newton solutions from every seed: the solution vector ``y`` = (U, ω, Re v, Im v) of the bordered
+    system, its border ``c``, the solver's ``status`` and ``ok`` (a usable root: converged, ω > 0,
+    U ≥ U_min)."""
 
-    U: Array
-    omega: Array
-    v: Array
     y: Array
     c: Array
     status: RESULTS
     ok: Array
+
+    @property
+    def U(self):
+        return self.y[:, 0]
 
 
 def _seeds(Us, eigenvalues, vectors, cand, branches, m, U_max, w_ref) -> _Seeds:
@@ -323,10 +325,10 @@ def _solve_seeds(system, seeds: _Seeds, U_lo, max_steps, rtol, atol) -> _Roots:
         return sol.value, c, sol.status
 
     y, c, status = jax.vmap(solve)(seeds.U, seeds.omega, seeds.v)
-    U, om, v = jax.vmap(lambda z: _split(z, seeds.v.shape[1]))(y)
+    U, om = y[:, 0], y[:, 1]
     ok = (status._value == RESULTS.successful._value) & jnp.isfinite(U) & (om > 0) & (U >= U_lo * (1 - 1e-9)) \
         & seeds.exists
-    return _Roots(U, om, v, y, c, status, ok)
+    return _Roots(y, c, status, ok)
 
 
 @eqx.filter_jit
