@@ -23,7 +23,7 @@ from jaxaero.structure import ModalStructure
 from jaxaero.wind import HarmonicWind, TimeSeriesWind
 
 DATA = pathlib.Path(__file__).parent / "data"
-EMBEDDED = ["diana2010-section", "diana2013-fullscale", "iabse-1.1a", "kavrakov2017-cantilever", "span-girder-demo",
+EMBEDDED = ["costa2022-skew", "diana2010-section", "diana2013-fullscale", "iabse-1.1a", "kavrakov2017-cantilever", "span-girder-demo",
             "tacoma-mataich2025"]
 
 
@@ -45,7 +45,7 @@ def test_embedded_case_loads_cites_source_and_runs(name):
     assert len(case.source) > 20
     res = case.run(duration=200 * case.simulation.dt)  # 200 steps
     assert res.status == RESULTS.successful
-    assert res.t.shape[0] == 200
+    assert res.t.shape[0] == 200 // case.simulation.save_every
     assert np.all(np.isfinite(np.asarray(res.q)))
 
 
@@ -291,12 +291,12 @@ def test_bad_toml_fields(tmp_path, old, new, parts):
     "model, parts",
     [
         # the [model] keys come from the registry: each model declares the ones it reads
-        ('name = "QS"\nn_lags = 2', ["deck.toml", "[model] n_lags", "2", "unknown key", "'QS'", "aero_centre"]),
+        ('name = "QS"\nn_lags = 2', ["deck.toml", "[model] QS", "n_lags = 2", "unknown option", "aero_centre"]),
         ('name = "LU"\naero_centre = [0, 0.25, 0]',
-         ["deck.toml", "[model] aero_centre", "unknown key", "'LU'", "n_lags"]),
-        ('name = "LU"\nn_lags = 0', ["deck.toml", "[model] n_lags", "0", ">= 1"]),
-        # per-speed models are chosen at run time (simulate --model), not in the file
-        ('name = "CMBM"', ["deck.toml", "[model] name", "'CMBM'", "unknown model", "'LU'"]),
+         ["deck.toml", "[model] LU", "aero_centre", "unknown option", "n_lags"]),
+        ('name = "LU"\nn_lags = 0', ["deck.toml", "[model] LU", "n_lags = 0", ">= 1"]),
+        # a misspelt name gets the closest catalogue name
+        ('name = "CMBN"', ["deck.toml", "[model] name", "'CMBN'", "unknown model", "did you mean 'CMBM'"]),
     ],
 )
 def test_model_section_follows_the_registry(tmp_path, model, parts):

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from jaxaero.aero.static import PolynomialStaticCoefficients
+from jaxaero.forces import registry
 from jaxaero.forces.base import Kinematics, WindSample, linearise
-from jaxaero.forces.quasi_steady import LinearQuasiSteady, LinearSteady, QuasiSteady, Steady, make_model
+from jaxaero.forces.quasi_steady import LinearQuasiSteady, LinearSteady, QuasiSteady, Steady
 
 RHO, B, U = 1.22, 31.0, 40.0
 # A smooth, curved, bluff-ish set of coefficients (ascending powers of α in rad).
@@ -135,10 +136,11 @@ def test_forces_broadcast_over_nodes_and_grad():
     np.testing.assert_allclose(g, 0.5 * RHO * U**2 * B**2 * COEFFS.derivative(ALPHA0)[2], rtol=1e-12)
 
 
-def test_make_model_and_validation():
-    assert isinstance(make_model("lqs", COEFFS, B), LinearQuasiSteady)
-    with pytest.raises(ValueError, match="unknown quasi-steady model 'XQS'"):
-        make_model("XQS", COEFFS, B)
+def test_catalogue_builds_and_validation():
+    ctx = registry.ModelContext(static_coefficients=COEFFS, B=B)
+    assert isinstance(registry.build_model("lqs", ctx), LinearQuasiSteady)  # names are case-insensitive
+    with pytest.raises(ValueError, match="model 'XQS': unknown"):
+        registry.build_model("XQS", ctx)
     with pytest.raises(ValueError, match="B must be > 0"):
         QuasiSteady(COEFFS, -1.0)
     with pytest.raises(ValueError, match="rho must be > 0"):

@@ -61,6 +61,7 @@ __all__ = [
     "SKEW_COEFFICIENTS",
     "SkewCoefficientData",
     "load_bjornafjord",
+    "read_skew_csv",
     "wind_unit_vectors",
     "theta_yz",
     "U_yz_ratio",
@@ -124,14 +125,37 @@ def load_bjornafjord() -> SkewCoefficientData:
     """The 30 measured (β, θ) points × 6 coefficients of the Bjørnafjord girder (C22 Appendix) at full
     precision (the C22 author's published data file; the printed tables round to 3 significant
     figures), from the package data ``jaxaero/data/skew_wind_coefficients_bjornafjord.csv``."""
-    with open(_DATA, newline="") as fh:
+    return read_skew_csv(_DATA)
+
+
+def read_skew_csv(path) -> SkewCoefficientData:
+    """Skew-wind coefficients from a CSV: optional ``#`` comment lines first (the first one is kept as the
+    source), then the header ``beta_deg,theta_deg,Cx,Cy,Cz,Crx,Cry,Crz`` and an optional ``note`` column
+    (angles in degrees, coefficients as :data:`SKEW_COEFFICIENTS`).  A ``ValueError`` names the file, the
+    column and the row of a missing column or a value that is not a finite number."""
+    with open(path, newline="", encoding="utf-8") as fh:
         lines = fh.readlines()
-    source = lines[0].lstrip("# ").strip() if lines[0].startswith("#") else ""
+    name = pathlib.Path(path).name
+    source = lines[0].lstrip("# ").strip() if lines and lines[0].startswith("#") else ""
     rows = list(csv.DictReader([ln for ln in lines if not ln.startswith("#")]))
-    beta = np.array([float(r["beta_deg"]) for r in rows])
-    theta = np.array([float(r["theta_deg"]) for r in rows])
-    values = np.array([[float(r[c]) for c in SKEW_COEFFICIENTS] for r in rows])
-    notes = tuple(r["note"] for r in rows)
+    need = ("beta_deg", "theta_deg", *SKEW_COEFFICIENTS)
+    missing = [c for c in need if not rows or c not in rows[0]]
+    if missing:
+        raise ValueError(f"{name}: column {missing[0]!r} missing (need {', '.join(need)}; optional: note)")
+
+    def num(r, c, k):
+        try:
+            v = float(r[c])
+        except (TypeError, ValueError):
+            v = math.nan
+        if not math.isfinite(v):
+            raise ValueError(f"{name}: column {c!r}, data row {k + 1}: {r[c]!r} is not a finite number")
+        return v
+
+    beta = np.array([num(r, "beta_deg", k) for k, r in enumerate(rows)])
+    theta = np.array([num(r, "theta_deg", k) for k, r in enumerate(rows)])
+    values = np.array([[num(r, c, k) for c in SKEW_COEFFICIENTS] for k, r in enumerate(rows)])
+    notes = tuple(r.get("note") or "" for r in rows)
     uncertain = np.zeros_like(values, dtype=bool)
     forced = np.zeros_like(values, dtype=bool)
     for k, note in enumerate(notes):

@@ -62,6 +62,7 @@ __all__ = ["main", "build_parser", "COMMANDS", "CLIError", "cache_directory", "r
 #: lists them.  A module is imported only when its command runs.
 COMMANDS = {
     "cases": "cases",
+    "models": "models",
     "simulate": "simulate",
     "flutter": "flutter",
     "buffet": "buffet",

@@ -170,3 +170,20 @@ def finite_or_none(obj):
     if isinstance(obj, (list, tuple)):
         return [finite_or_none(v) for v in obj]
     return obj
+
+
+def add_set_argument(parser) -> None:
+    """The ``--set SECTION.KEY=VALUE`` flag (repeatable): overrides of the case file, validated like it."""
+    parser.add_argument("--set", action="append", default=None, metavar="SECTION.KEY=VALUE", dest="set",
+                        help="override a case-file value, checked like the file (repeatable; TOML values, e.g. "
+                             "--set model.psi_threshold=0.09 --set wind.w_angle_deg=1.0 --set model.mode=smooth)")
+
+
+def load_case_with_overrides(args):
+    """The case of ``args.case`` with the ``--set`` overrides applied (bad input → :class:`CLIError`)."""
+    from ..io import load_case
+
+    try:
+        return load_case(args.case, getattr(args, "set", None))
+    except ValueError as e:
+        raise CLIError(str(e)) from None

@@ -59,10 +59,10 @@ from ..ensemble import run_ensemble
 from ..flutter import flutter_speed
 from ..forces import registry
 from ..forces.base import AbstractLinearForceModel
-from ..io import load_case, per_speed
+from ..io import per_speed
 from ..io.turbulence import COMPONENTS, SPECTRUM_KINDS, ComponentSpec, TurbulenceSpec
 from ..wind import SpectralRepresentation
-from ._common import CLIError, exit_code
+from ._common import CLIError, add_set_argument, exit_code, load_case_with_overrides
 
 __all__ = ["add_subparser", "run", "FMAX_FACTOR", "DEFAULT_MC_SAMPLES"]
 
@@ -83,6 +83,7 @@ def add_subparser(subparsers):
                    help="Monte Carlo members per speed (default 0: frequency domain only)")
     p.add_argument("--monte-carlo", action="store_true",
                    help=f"add the Monte Carlo ensemble ({DEFAULT_MC_SAMPLES} members unless --samples)")
+    add_set_argument(p)
     p.add_argument("--model", default=None, help=f"force model, a registered name ({', '.join(registry.names())}; "
                    "per-speed models are built for each speed; default the case's)")
     p.add_argument("--duration", type=float, default=600.0, help="Monte Carlo record length after the transient (s)")
@@ -221,7 +222,7 @@ def run(args) -> int:
 
         require_matplotlib()
 
-    case = load_case(args.case)
+    case = load_case_with_overrides(args)
     st = case.structure
     n_nodes = st.n_nodes
     x = case.node_coordinates

@@ -53,10 +53,9 @@ from ..flutter.roots import unresolved_warning
 from ..flutter.tracking import tracked_sweep
 from ..forces import registry
 from ..forces.base import AbstractLinearForceModel
-from ..io import load_case
 from ..plotting import plot_flutter_diagram, save_figure
 from . import _aot
-from ._common import CLIError, exit_code
+from ._common import CLIError, add_set_argument, exit_code, load_case_with_overrides
 
 __all__ = ["METHODS", "add_subparser", "model_system", "run"]
 
@@ -71,6 +70,7 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--u-max", type=float, default=150.0, help="largest wind speed searched, m/s (default 150)")
     p.add_argument("--method", choices=METHODS, default=None, help="flutter method (default: pk if the case "
                    "has flutter derivatives, else state-space)")
+    add_set_argument(p)
     p.add_argument("--model", default=None, help="force model of --method state-space (a registered name: "
                    f"{', '.join(registry.names())}; default: the case's)")
     p.add_argument("--n-sweep", type=int, default=40, help="speeds in the seeding sweep (default 40)")
@@ -180,7 +180,7 @@ def _finite_sensitivities(r, system, u_max, n_sweep):
 def run(args) -> int:
     _check_flags(args)
     try:
-        case = load_case(args.case)
+        case = load_case_with_overrides(args)
     except (ValueError, OSError) as e:
         print(f"jaxaero flutter: {e}", file=sys.stderr)
         return 2

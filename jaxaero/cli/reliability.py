@@ -48,7 +48,14 @@ import re
 
 import tomllib
 
-from ._common import CLIError, check_plot_path, check_positive, check_positive_int
+from ._common import (
+    CLIError,
+    add_set_argument,
+    check_plot_path,
+    check_positive,
+    check_positive_int,
+    load_case_with_overrides,
+)
 
 __all__ = ["add_subparser", "parse_distribution", "run"]
 
@@ -57,6 +64,7 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("reliability", help="probability of flutter P_f and β (FORM, SORM, Monte Carlo)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("case", nargs="?", default="iabse-1.1a", help="case name or TOML file (default iabse-1.1a)")
+    add_set_argument(p)
     p.add_argument("--wind", default=None, help="wind-speed distribution DIST:P1,P2 (m/s), e.g. gumbel:45,5")
     p.add_argument("--wind-return", type=float, default=None, help="T-year return value of the 10-min mean (m/s)")
     p.add_argument("--return-period", type=float, default=50.0, help="T of --wind-return, years (default 50)")
@@ -204,7 +212,6 @@ def run(args) -> int:
 
     from .. import flutter as fl
     from .. import reliability as rl
-    from ..io import load_case
 
     check_positive("--u-max", args.u_max, "m/s")
     check_positive_int("--n-sweep", args.n_sweep)
@@ -217,7 +224,7 @@ def run(args) -> int:
     if args.plot is not None and samples == 0:
         raise CLIError("--plot: the U_cr distribution needs Monte Carlo samples (--samples > 0)")
     check_plot_path("--plot", args.plot)
-    case = load_case(args.case)
+    case = load_case_with_overrides(args)
     if case.flutter_derivatives is None:
         raise CLIError(f"case {case.name!r} has no flutter derivatives")
     system = fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)

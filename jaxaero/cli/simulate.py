@@ -36,12 +36,13 @@ import warnings
 import jax
 
 from ..forces import registry
-from ..io import load_case, result_summary, write_result_csv
+from ..io import result_summary, write_result_csv
 from ..plotting import save_result_plot
 from ..simulate import MAX_STEPS, STABILITY_POLICIES, check_record_size, check_step_stability, record_bytes
 from ._common import (
     EXIT_FAILED,
     CLIError,
+    add_set_argument,
     check_nonnegative,
     check_output_path,
     check_plot_path,
@@ -49,6 +50,7 @@ from ._common import (
     check_positive_int,
     exit_code,
     finite_or_none,
+    load_case_with_overrides,
     runtime_error_message,
 )
 
@@ -60,6 +62,7 @@ UNITS = {"y": "m", "z": "m", "theta": "rad"}
 def add_subparser(subparsers):
     p = subparsers.add_parser("simulate", help="coupled time-domain run of a case")
     p.add_argument("case", help="embedded case name or path to a case .toml file")
+    add_set_argument(p)
     p.add_argument("--model", default=None,
                    help=f"force model, a registered name ({', '.join(registry.names())}; per-speed models are "
                         "built for the run's mean speed; default: the case's)")
@@ -134,7 +137,7 @@ def run(args) -> int:
         max_bytes = args.max_record_mb * 1e6
     check_output_path("--out", args.out)
     check_plot_path("--plot", args.plot)
-    case = load_case(args.case)
+    case = load_case_with_overrides(args)
     st = case.structure
     if not args.node < st.n_nodes:
         raise CLIError(f"--node {args.node}: the structure has nodes 0 … {st.n_nodes - 1}")

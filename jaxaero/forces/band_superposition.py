@@ -55,6 +55,8 @@ __all__ = [
     "RheologicalSelfExcited",
     "RheologicalTransfer",
     "softplus_inverse",
+    "quasi_steady_transfer",
+    "quasi_steady_buffeting_transfer",
 ]
 
 _GAINS = ("k0", "c0", "m0", "k1", "m2")
@@ -332,7 +334,7 @@ class RheologicalSelfExcited(AbstractForceModel):
         return self.alpha_static + jnp.arctan2(wind.w, wind.U + wind.u)
 
     def _inputs(self, kin, wind):
-        scale = jnp.array([self.B, self.B, 1.0], dtype=kin.q.dtype)
+        scale = jnp.array([self.B, self.B, 1.0], dtype=kin.q.dtype).reshape((1,) * (kin.q.ndim - 1) + (3,))
         rate = wind.U / self.B
         r = rate[..., None]
         qh = kin.q / scale
@@ -363,3 +365,30 @@ class RheologicalSelfExcited(AbstractForceModel):
         T = self.transfer.transfer(K, alpha)
         K2 = (K**2)[..., None, None]
         return matrices_to_fd(jnp.real(T) / K2, jnp.imag(T) / K2)
+
+
+def quasi_steady_transfer(coefficients, alpha_grid, centre=0.25, lag=(0.3, 0.6)) -> RheologicalTransfer:
+    """A self-excited transfer bank (rows D, L, M; columns y/B, z/B, θ) consistent with quasi-steady theory
+    at K → 0 on the angle-of-attack grid ``alpha_grid`` (rad): at each α the LQS stiffness (C′ on the θ
+    column) and damping (−2C on the y column, −S on z, ``centre``·S on θ, with S = (C_D′ − C_L, C_L′ + C_D,
+    C_M′)) plus an order-1 lag on the θ column of L and M with gain ``−lag[0]·C′`` and rate ``lag[1]``
+    (reduced time).  A qualitative HF model for band superposition where no measured rheological
+    parameters exist (the construction of the D13 reproduction notebook)."""
+    a = jnp.atleast_1d(jnp.asarray(alpha_grid, dtype=float))
+    C, dC = coefficients(a), coefficients.derivative(a)
+    S = jnp.stack([dC[:, 0] - C[:, 1], dC[:, 1] + C[:, 0], dC[:, 2]], -1)
+    k0 = jnp.zeros((a.size, 3, 3)).at[:, :, 2].set(dC)
+    c0 = jnp.zeros((a.size, 3, 3)).at[:, :, 0].set(-2 * C).at[:, :, 1].set(-S).at[:, :, 2].set(centre * S)
+    k1 = jnp.zeros((a.size, 3, 3, 1)).at[:, 1:, 2, 0].set(-lag[0] * dC[:, 1:])
+    d1 = jnp.full((a.size, 3, 3, 1), lag[1])
+    return RheologicalTransfer.from_physical(a, k0=k0, c0=c0, k1=k1, d1=d1, batch_shape=(3, 3))
+
+
+def quasi_steady_buffeting_transfer(coefficients, alpha_grid) -> RheologicalTransfer:
+    """Buffeting transfers (rows D, L, M; columns u/U, v/U, w/U) of quasi-steady theory at each α of
+    ``alpha_grid`` (rad): 2C on u, (C_D′ − C_L, C_L′ + C_D, C_M′) on w (K17 eq. 6's buffeting matrix)."""
+    a = jnp.atleast_1d(jnp.asarray(alpha_grid, dtype=float))
+    C, dC = coefficients(a), coefficients.derivative(a)
+    k0 = jnp.zeros((a.size, 3, 3)).at[:, :, 0].set(2 * C)
+    k0 = k0.at[:, :, 2].set(jnp.stack([dC[:, 0] - C[:, 1], dC[:, 1] + C[:, 0], dC[:, 2]], -1))
+    return RheologicalTransfer.from_physical(a, k0=k0, batch_shape=(3, 3))

@@ -282,7 +282,8 @@ class BandSuperposition(_AbstractBandSplit):
         alpha = self._hf_alpha(klf, lfw)
         U = hfw.U
         scale = jnp.array([1.0, 1.0, 1.0], dtype=F_lf.dtype).at[2].set(self.lf_model.B)
-        norm = (0.5 * self.lf_model.rho * U**2 * self.lf_model.B)[..., None] * scale
+        q = 0.5 * self.lf_model.rho * U**2 * self.lf_model.B
+        norm = q[..., None] * scale.reshape((1,) * jnp.ndim(q) + (3,))
         if self.hf_model is not None:
             c, cs, css, _ = self.hf_model._inputs(khf, hfw)
             F_hf = F_hf + norm * jnp.sum(self.hf_model.transfer.output(state["se"], c, cs, css, alpha), axis=-1)

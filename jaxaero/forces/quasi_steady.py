@@ -224,12 +224,4 @@ class LinearQuasiSteady(_QuasiSteadyFamily, AbstractLinearForceModel):
 MODELS = {"ST": Steady, "LST": LinearSteady, "QS": QuasiSteady, "LQS": LinearQuasiSteady}
 
 
-def make_model(name: str, coefficients, B, rho=1.225, alpha0=0.0, aero_centre=(0.0, 0.0, 0.0)):
-    """Build a steady/quasi-steady model by its K17 abbreviation (``ST``, ``LST``, ``QS``, ``LQS``)."""
-    key = name.upper()
-    if key not in MODELS:
-        raise ValueError(f"model: unknown quasi-steady model {name!r}; choose one of {sorted(MODELS)}")
-    return MODELS[key](coefficients, B, rho=rho, alpha0=alpha0, aero_centre=aero_centre)
-
-
-__all__ = ["Steady", "LinearSteady", "QuasiSteady", "LinearQuasiSteady", "MODELS", "make_model"]
+__all__ = ["Steady", "LinearSteady", "QuasiSteady", "LinearQuasiSteady", "MODELS"]

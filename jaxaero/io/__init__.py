@@ -164,7 +164,8 @@ summaries, status fields).
 from .._tables import read_csv_columns
 from ..forces.registry import FLAT_PLATE_K as LU_FLAT_PLATE_K
 from .case import LU_DEFAULT_LAGS, Case, SimulationSpec, WindSpec
-from .load import case_model_names, embedded_case_path, list_cases, load_case
+from .load import case_model_names, embedded_case_path, list_cases, load_case, parse_overrides
+from .save import save_case, write_toml
 from .models import force_model, per_speed
 from .results import (
     RESULT_QUANTITIES,
@@ -184,6 +185,9 @@ from .tables import (
 )
 
 __all__ = [
+    "save_case",
+    "write_toml",
+    "parse_overrides",
     "Case",
     "WindSpec",
     "SimulationSpec",

@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from ..forces.registry import ModelContext
+from ..forces.registry import ModelContext, get
 from ..simulate import simulate
 from ..wind.deterministic import HarmonicWind, SteadyWind, TimeSeriesWind
-from .models import force_model
+from .models import force_model, modewise
 
 __all__ = ["Case", "WindSpec", "SimulationSpec", "LU_DEFAULT_LAGS"]
 
@@ -28,11 +28,15 @@ LU_DEFAULT_LAGS = 3
 
 @dataclasses.dataclass(frozen=True)
 class WindSpec:
-    """Wind of a case.  ``kind`` ∈ {"steady", "harmonic", "timeseries"}; ``U`` mean speed (m/s).
+    """Wind of a case.  ``kind`` ∈ {"steady", "harmonic", "timeseries", "turbulent"}; ``U`` mean speed (m/s).
 
     Harmonic: ``frequency_hz``, ``u_amplitude`` (m/s), ``w_amplitude`` (m/s) or ``w_angle_deg``
     (w = U tan(angle), scales with U), ``u_phase_deg``, ``w_phase_deg`` (tuples, one per frequency).
     Time series: ``dt`` (s) and ``u``, ``v``, ``w`` sample arrays (m/s) at t = k·dt.
+    Turbulent: one point-wise record of (u, v, w) drawn at each mean speed from a von Kármán spectrum
+    (``intensity`` (I_u, I_v, I_w), ``length_scale`` (L_u, L_v, L_w) m) by the spectral representation
+    (:class:`jaxaero.wind.SpectralRepresentation`, frequencies up to ``f_max`` Hz), ``duration`` s at
+    ``dt`` s, random key ``seed`` — the same record for the same seed, a reproducible run.
     """
 
     kind: str
@@ -47,6 +51,11 @@ class WindSpec:
     u: Any = None
     v: Any = None
     w: Any = None
+    intensity: tuple | None = None
+    length_scale: tuple | None = None
+    duration: float | None = None
+    f_max: float | None = None
+    seed: int = 0
 
     def build(self, U=None):
         """The :mod:`jaxaero.wind` object at mean speed ``U`` (default: the case's)."""
@@ -62,7 +71,20 @@ class WindSpec:
             return HarmonicWind(U, f, u_amplitude=np.asarray(self.u_amplitude), w_amplitude=w_amp,
                                 u_phase=np.deg2rad(np.asarray(self.u_phase_deg)),
                                 w_phase=np.deg2rad(np.asarray(self.w_phase_deg)))
+        if self.kind == "turbulent":
+            return self._turbulent(U)
         return TimeSeriesWind(U, self.dt, u=self.u, v=self.v, w=self.w)
+
+    def _turbulent(self, U):
+        import jax
+
+        from ..wind import DavenportCoherence, SpectralRepresentation, VonKarmanSpectrum
+
+        n = int(round(self.duration / self.dt)) + 1
+        gen = SpectralRepresentation(VonKarmanSpectrum(self.intensity, self.length_scale), DavenportCoherence(8.0),
+                                     [0.0], dt=self.dt, n_samples=n, f_max=self.f_max, components=("u", "v", "w"))
+        w = gen.sample(jax.random.key(int(self.seed)), U)
+        return TimeSeriesWind(U, self.dt, u=np.asarray(w.u)[:, 0], v=np.asarray(w.v)[:, 0], w=np.asarray(w.w)[:, 0])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,6 +137,12 @@ class Case:
     admittance: Any = None
     self_excited: str | None = None
     node_coordinates: Any = None
+    # the [model] options given in the file (validated by the catalogue, jaxaero.forces.registry), the
+    # skew-wind coefficient surfaces of [aero.skew], and the file's TOML data as read (for save_case)
+    model_options: dict = dataclasses.field(default_factory=dict)
+    other_model_options: dict = dataclasses.field(default_factory=dict)  # [models.NAME] tables
+    skew_coefficients: Any = None
+    data: dict | None = dataclasses.field(default=None, repr=False)
     _cache: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -153,19 +181,53 @@ class Case:
         u = np.atleast_1d(np.asarray(U, dtype=float))
         fd.check_K(2 * math.pi * f[None, :] * self.B / u[:, None], what="K = 2πfB/U")
 
-    def model_context(self, U: float | None = None) -> ModelContext:
+    def model_context(self, U: float | None = None, name: str | None = None, options=None) -> ModelContext:
         """The :class:`jaxaero.forces.registry.ModelContext` of this case at mean speed ``U`` (default:
-        the case's): static coefficients, FDs, B, ρ, α0, aerodynamic centre, structure and the lazily
-        fitted RFA (:meth:`rational_fit`)."""
+        the case's): static coefficients, FDs, B, ρ, α0, aerodynamic centre, structure, skew coefficients,
+        the wind, the lazily fitted RFA (:meth:`rational_fit`), the flutter layer's mode-wise builders and the
+        ``options`` of the model (default: the case's ``[model]`` options when ``name`` is the case's model
+        or None, else its ``[models.NAME]`` options, else none — the model's defaults)."""
+        if options is None:
+            if name is None or name.upper() == self.model_name:
+                options = self.model_options
+            else:
+                options = self.other_model_options.get(name.upper(), {})
+        U = self.U if U is None else U
+        n_lags = options.get("n_lags", self.n_lags) if isinstance(options, dict) else self.n_lags
         return ModelContext(
             static_coefficients=self.static_coefficients, B=self.B, rho=self.rho, alpha0=self.alpha0,
             aero_centre=self.aero_centre, flutter_derivatives=self.flutter_derivatives,
-            structure=self.structure, U=self.U if U is None else U,
-            rational=None if self.flutter_derivatives is None else (lambda: self.rational_fit().to_rfa()),
-            where=self.where,
+            structure=self.structure, U=U,
+            rational=None if self.flutter_derivatives is None else (
+                lambda: self.rational_fit(int(n_lags)).to_rfa()),
+            modewise=modewise, skew_coefficients=self.skew_coefficients,
+            wind=None if self.wind_spec is None or self.wind_spec.kind not in ("timeseries", "turbulent") else (
+                lambda: self.wind(U)),
+            options=dict(options), where=self.where,
         )
 
-    def force_model(self, name: str | None = None, U: float | None = None):
+    def with_model(self, name: str | None = None, *, model=None, **options) -> "Case":
+        """A copy of this case with another force model: ``name`` a catalogue name (default: the case's),
+        ``options`` its options (validated like a case file; given ones replace the case's when ``name`` is
+        the case's model), and ``model`` a built or fitted model whose option fields (its field names,
+        e.g. ``beta``, ``psi_threshold``) are taken over.  Save it with :func:`jaxaero.io.save_case`."""
+        from ..forces.registry import model_options, validate_options
+
+        name = (name or self.model_name).upper()
+        base = dict(self.model_options) if name == self.model_name else dict(self.other_model_options.get(name, {}))
+        if model is not None:
+            base.update(model_options(name, model))
+        base.update(options)
+        opts = validate_options(name, base, self.where, complete=False)
+        other = dict(self.other_model_options)
+        if name != self.model_name:
+            other.setdefault(self.model_name, dict(self.model_options))
+        new = dataclasses.replace(self, model_name=name, model_options=opts, other_model_options=other,
+                                  n_lags=int(opts.get("n_lags", self.n_lags)), _cache={})
+        new.force_model()  # validate the combination now (errors name the case file)
+        return new
+
+    def force_model(self, name: str | None = None, U: float | None = None, options=None):
         """The force model ``name`` (default: the case's), built by the registry
         (:func:`jaxaero.io.models.force_model`; names: :func:`jaxaero.forces.registry.names`).
 
@@ -180,11 +242,12 @@ class Case:
           only, so they are returned as :class:`jaxaero.forces.base.SumOfForces` with the LST static and
           buffeting forces (as in K17).
         """
-        if self.static_coefficients is None:
+        needs = get(name or self.model_name).needs
+        if self.static_coefficients is None and "skew_coefficients" not in needs:
             raise ValueError(f"{self.where}: the {(name or self.model_name).upper()} force model needs static "
                              "coefficients: add an [aero.static] section (this case has flutter derivatives only: "
                              "p-k flutter runs on them)")
-        return force_model(self, name, U)
+        return force_model(self, name, U, options)
 
     def rfa_K(self) -> np.ndarray:
         """Reduced frequencies K = Bω/U at which the LU model's RFA is fitted: the knots of a tabulated
@@ -221,6 +284,11 @@ class Case:
             if U is None:
                 raise ValueError(f"case {self.name!r} has no [wind] section: give U")
             return SteadyWind(float(U))
+        key = ("wind", None if U is None else float(U))
+        if self.wind_spec.kind == "turbulent":  # one record per mean speed, drawn once
+            if key not in self._cache:
+                self._cache[key] = self.wind_spec.build(U)
+            return self._cache[key]
         return self.wind_spec.build(U)
 
     def n_steps(self, duration=None, dt=None, save_every=None) -> tuple[int, float, int]:

@@ -50,6 +50,7 @@ from .schema import (
     is_number,
     wrap,
 )
+from .skew import load_skew
 from .tables import read_flutter_derivatives_csv, read_static_csv
 from .turbulence import load_admittance, load_self_excited, load_turbulence, node_coordinates
 
@@ -58,12 +59,13 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["load_case", "list_cases", "embedded_case_path", "case_model_names"]
+__all__ = ["load_case", "list_cases", "embedded_case_path", "case_model_names", "parse_overrides"]
 
 
 def case_model_names() -> tuple[str, ...]:
-    """Names valid as a case file's ``[model] name``: the registered models not built per speed."""
-    return tuple(n for n in registry.names() if not registry.get(n).per_speed)
+    """Names valid as a case file's ``[model] name``: every catalogue model (per-speed models are built at
+    the run's mean speed)."""
+    return registry.names()
 
 
 def _cases_dir():
@@ -90,8 +92,13 @@ def embedded_case_path(name: str) -> pathlib.Path:
     return pathlib.Path(str(entry))
 
 
-def load_case(name_or_path) -> Case:
-    """Load an embedded case by name (``list_cases()``) or a case file by path (see module docstring)."""
+def load_case(name_or_path, overrides=None) -> Case:
+    """Load an embedded case by name (``list_cases()``) or a case file by path (see module docstring).
+
+    ``overrides``: ``{"section.key": value}`` (or an iterable of ``"section.key=value"`` strings, the
+    value in TOML syntax — a bare word is a string) applied to the file's TOML data before it is
+    validated, so an override is checked exactly like the file (``{"model.psi_threshold": 0.09}``,
+    ``"wind.w_angle_deg=1.0"``, ``"model.self_excited.name=MQS"``)."""
     s = os.fspath(name_or_path)
     p = pathlib.Path(s)
     looks_like_path = p.suffix == ".toml" or os.sep in s or (os.altsep and os.altsep in s)
@@ -101,10 +108,54 @@ def load_case(name_or_path) -> Case:
         raise ValueError(f"{s}: case file not found")
     else:
         path = embedded_case_path(s)
-    return _load_file(path)
+    return _load_file(path, parse_overrides(overrides))
 
 
-def _load_file(path: pathlib.Path) -> Case:
+def parse_overrides(overrides) -> dict:
+    """``{"a.b": value}`` from a mapping or from ``"a.b=value"`` strings (TOML values; bare words are
+    strings); a ``ValueError`` names a malformed entry."""
+    if overrides is None:
+        return {}
+    if isinstance(overrides, dict):
+        items = list(overrides.items())
+    else:
+        items = []
+        for item in overrides:
+            if not isinstance(item, str) or "=" not in item:
+                raise ValueError(f"--set {item!r}: expected SECTION.KEY=VALUE (e.g. model.psi_threshold=0.09)")
+            key, text = item.split("=", 1)
+            try:
+                value = tomllib.loads(f"v = {text.strip()}")["v"]
+            except tomllib.TOMLDecodeError:
+                value = text.strip()
+            items.append((key.strip(), value))
+    out = {}
+    for key, value in items:
+        parts = key.split(".")
+        if len(parts) < 2 or not all(parts) or parts[0] not in TOP_LEVEL:
+            raise ValueError(f"--set {key}={value!r}: expected SECTION.KEY=VALUE with SECTION one of "
+                             f"{', '.join(TOP_LEVEL)}" + did_you_mean(parts[0], TOP_LEVEL))
+        out[key] = value
+    return out
+
+
+def _apply_overrides(data: dict, overrides: dict, file: str) -> None:
+    for key, value in overrides.items():
+        parts = key.split(".")
+        node = data
+        for p in parts[:-1]:
+            nxt = node.setdefault(p, {})
+            if not isinstance(nxt, dict):
+                raise ValueError(f"{file}: --set {key}: {p} = {nxt!r} is a value, not a section")
+            node = nxt
+        if parts == ["model", "name"] and str(value).upper() != str(node.get("name", "QS")).upper():
+            # another model: the options of the file's model do not apply to it (its [models.NAME] ones do)
+            node.clear()
+            node.update(dict(data.get("models", {}).get(str(value).upper(), {})))
+        node[parts[-1]] = value
+
+
+def _load_file(path: pathlib.Path, overrides=None) -> Case:
     file = path.name
     try:
         with open(path, "rb") as fh:
@@ -116,6 +167,8 @@ def _load_file(path: pathlib.Path) -> Case:
                          f"{e.reason} at byte {e.start}") from None
     except OSError as e:
         raise ValueError(f"{file}: cannot be read: {e.strerror or e}") from None
+    if overrides:
+        _apply_overrides(data, overrides, file)
     for key in data:
         if key not in TOP_LEVEL:
             raise ValueError(
@@ -150,10 +203,11 @@ def _load_file(path: pathlib.Path) -> Case:
     if not isinstance(aero, dict):
         raise ValueError(f"{file}: [aero] = {fmt(aero)}: expected a table")
     for key in aero:
-        if key not in ("static", "flutter_derivatives", "admittance", "self_excited"):
+        if key not in ("static", "flutter_derivatives", "admittance", "self_excited", "skew"):
             raise ValueError(f"{file}: [aero.{key}]: unknown section; valid: [aero.static], "
-                             "[aero.flutter_derivatives], [aero.admittance], [aero.self_excited]")
-    if "static" not in aero and "flutter_derivatives" not in aero:
+                             "[aero.flutter_derivatives], [aero.admittance], [aero.self_excited], [aero.skew]"
+                             + did_you_mean(key, ("static", "flutter_derivatives", "admittance", "self_excited", "skew")))
+    if "static" not in aero and "flutter_derivatives" not in aero and "skew" not in aero:
         raise ValueError(f"{file}: [aero.static]: required section is missing (only a case with "
                          "[aero.flutter_derivatives], analysed by p-k, may omit it)")
     static_own, static_axis = (_load_static(file, base, aero["static"], st_info, B) if "static" in aero
@@ -169,28 +223,43 @@ def _load_file(path: pathlib.Path) -> Case:
     admittance = load_admittance(file, base, aero["admittance"]) if "admittance" in aero else None
     self_excited = load_self_excited(file, aero["self_excited"]) if "self_excited" in aero else None
 
-    if static is None and "model" in data:
-        raise ValueError(f"{file}: [model]: every force model needs static coefficients: add an [aero.static] "
-                         "section (or drop [model]: a case with flutter derivatives alone runs p-k flutter)")
-    sec = Section(file, "model", data.get("model", {}))
-    valid = case_model_names()
-    model_name = sec.string("name", default="QS")
-    if model_name.upper() not in valid:
-        sec.fail("name", model_name, f"unknown model; valid: {', '.join(map(repr, valid))}")
+    skew = load_skew(file, base, aero["skew"]) if "skew" in aero else None
+    model_table = data.get("model", {})
+    if not isinstance(model_table, dict):
+        raise ValueError(f"{file}: [model] = {fmt(model_table)}: expected a table (section)")
+    model_name = model_table.get("name", "QS")
+    if not isinstance(model_name, str) or model_name.upper() not in registry.names():
+        raise ValueError(f"{file}: [model] name = {fmt(model_name)}: unknown model; valid: "
+                         f"{', '.join(map(repr, registry.names()))}" + did_you_mean(str(model_name).upper(),
+                                                                                  registry.names()))
     model_name = model_name.upper()
     spec = registry.get(model_name)
-    ac = sec.numbers("aero_centre", default=None, length=3) if "aero_centre" in spec.options else None
+    if static is None and "model" in data and "skew_coefficients" not in spec.needs:
+        raise ValueError(f"{file}: [model]: every force model needs static coefficients: add an [aero.static] "
+                         "section (or drop [model]: a case with flutter derivatives alone runs p-k flutter)")
+    model_options = registry.validate_options(model_name, model_table, file, complete=False)
+    ac = model_options.get("aero_centre")
+    ac = ac if ac is not None and np.shape(ac) == (3,) else None
     aero_centre = (0.0, 0.0, 0.0) if ac is None else tuple(float(x) for x in ac)
     fd = None
     if "flutter_derivatives" in aero:
         fd = _load_fd(file, base, aero["flutter_derivatives"], _FDContext(
             static_own, static_axis, math.radians(alpha0_deg), None if ac is None else aero_centre, st_info, B))
-    n_lags = sec.integer("n_lags", default=LU_DEFAULT_LAGS, minimum=1) if "n_lags" in spec.options else LU_DEFAULT_LAGS
-    if "flutter_derivatives" in spec.needs and fd is None:
-        why = " (its Roger RFA is fitted to them)" if "rational" in spec.needs else ""
-        sec.fail("name", model_name, f"the {model_name} model needs flutter derivatives: add an "
-                 f"[aero.flutter_derivatives] section{why}")
-    sec.finish(f" for name = {model_name!r}")
+    n_lags = int(model_options.get("n_lags", LU_DEFAULT_LAGS))
+    _check_model_data(file, spec, model_options, fd, skew, data)
+    other_models = {}
+    models_table = data.get("models", {})
+    if not isinstance(models_table, dict):
+        raise ValueError(f"{file}: [models] = {fmt(models_table)}: expected tables [models.NAME] of model options")
+    for other, table in models_table.items():
+        if other.upper() not in registry.names():
+            raise ValueError(f"{file}: [models.{other}]: unknown model; valid: {', '.join(registry.names())}"
+                             + did_you_mean(other.upper(), registry.names()))
+        if not isinstance(table, dict) or "name" in table:
+            raise ValueError(f"{file}: [models.{other}]: expected a table of the {other.upper()} model's options "
+                             "(no name key)")
+        other_models[other.upper()] = registry.validate_options(other, table, f"{file}: [models.{other}]",
+                                                                complete=False)
 
     wind = _load_wind(file, base, data["wind"]) if "wind" in data else None
     sim = _load_simulation(file, data["simulation"], structure.n_modes) if "simulation" in data else None
@@ -200,12 +269,37 @@ def _load_file(path: pathlib.Path) -> Case:
                 model_name, aero_centre, wind, sim, path, n_lags=n_lags, mode_names=st_info.mode_names,
                 turbulence=turbulence,
                 admittance=admittance, self_excited=self_excited,
-                node_coordinates=node_coordinates(base, data["structure"]))
+                node_coordinates=node_coordinates(base, data["structure"]),
+                model_options=model_options, other_model_options=other_models, skew_coefficients=skew, data=data)
     # build the force model once so that its own validation runs with the file name attached (models
     # that fit something, e.g. LU's RFA, are built lazily, on the first force_model call)
-    if spec.build_on_load and static is not None:
+    if spec.build_on_load and (static is not None or skew is not None):
         wrap(file, "model", case.force_model)
     return case
+
+
+def _check_model_data(file, spec, options, fd, skew, data):
+    """Errors naming the missing section when the case lacks data the [model] needs."""
+    name = spec.name
+    members = [(spec, options)]
+    for o in spec.options:  # composite models: their members' needs too
+        if o.kind == "model" and o.name in options:
+            sub = dict(options[o.name])
+            members.append((registry.get(sub.pop("name")), sub))
+    for sp, opts in members:
+        if "flutter_derivatives" in sp.needs and fd is None:
+            raise ValueError(f"{file}: [model] name = {name!r}: the {sp.name} model needs flutter derivatives: add "
+                             "an [aero.flutter_derivatives] section")
+        if "rational" in sp.needs and fd is None and opts.get("rfa") is None:
+            raise ValueError(f"{file}: [model] name = {name!r}: the {sp.name} model needs a rational approximation of flutter "
+                             "derivatives: add an [aero.flutter_derivatives] section (its Roger RFA is fitted to them) or give "
+                             "the RFA explicitly in [model.rfa] (d = poles, A = matrices)")
+        if "skew_coefficients" in sp.needs and skew is None:
+            raise ValueError(f"{file}: [model] name = {name!r}: the {sp.name} model needs skew-wind coefficient "
+                             "surfaces: add an [aero.skew] section")
+        if "wind_record" in sp.needs and data.get("wind", {}).get("kind") not in ("timeseries", "turbulent"):
+            raise ValueError(f"{file}: [model] name = {name!r}: the {sp.name} model splits a wind record into "
+                             "bands: give [wind] kind = \"timeseries\" (a CSV) or \"turbulent\"")
 
 
 def _check_structure_finite(file, structure):
@@ -569,6 +663,20 @@ def _load_wind(file, base, table):
         t = lambda a: None if a is None else tuple(float(x) for x in a)  # noqa: E731
         return WindSpec("harmonic", U, frequency_hz=t(f), u_amplitude=t(u_amp), w_amplitude=t(w_amp),
                         w_angle_deg=t(w_ang), u_phase_deg=t(u_ph), w_phase_deg=t(w_ph))
+    if kind == "turbulent":
+        I = sec.numbers("intensity", length=3, nonneg=True)
+        L = sec.numbers("length_scale", length=3, positive=True)
+        dt = sec.number("dt", positive=True)
+        duration = sec.number("duration", positive=True)
+        f_max = sec.number("f_max", default=0.5 / dt, positive=True)
+        seed = sec.integer("seed", default=0, minimum=0)
+        sec.finish(ctx)
+        if f_max > 0.5 / dt * (1 + 1e-12):
+            sec.fail("f_max", f_max, f"above the Nyquist frequency 1/(2 dt) = {0.5 / dt:g} Hz")
+        if duration / dt > 2e6:
+            sec.fail("duration", duration, f"{duration / dt:.3g} samples of dt = {dt:g} s: more than 2e6")
+        return WindSpec("turbulent", U, dt=dt, intensity=tuple(map(float, I)), length_scale=tuple(map(float, L)),
+                        duration=duration, f_max=f_max, seed=seed)
     fname = sec.string("file")
     sec.finish(ctx)
     origin = f"from {file} [wind] file"

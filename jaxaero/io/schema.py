@@ -18,8 +18,8 @@ __all__ = ["Section", "wrap", "did_you_mean", "TOP_LEVEL", "STRUCTURE_KINDS", "S
 STRUCTURE_KINDS = ("section", "modal", "matrix", "typical-section")
 STATIC_KINDS = ("table", "polynomial", "linear")
 FD_KINDS = ("flat-plate", "table", "quasi-steady")
-WIND_KINDS = ("steady", "harmonic", "timeseries")
-TOP_LEVEL = ("case", "deck", "structure", "aero", "model", "wind", "simulation", "turbulence", "reliability")
+WIND_KINDS = ("steady", "harmonic", "timeseries", "turbulent")
+TOP_LEVEL = ("case", "deck", "structure", "aero", "model", "models", "wind", "simulation", "turbulence", "reliability")
 
 _REQUIRED = object()
 
