@@ -1,4 +1,4 @@
-"""The import contract of the layered package (DESIGN.md, "Architecture"), checked on the source.
+"""The import contract of the layered package (docs/concepts/design.md, "Layers"), checked on the source.
 
 Every module of ``jaxaero`` and ``identification`` is parsed with :mod:`ast`; *every* import counts —
 module level, inside functions and methods, under ``if TYPE_CHECKING`` — and relative imports are
@@ -9,7 +9,13 @@ resolved against the importing module's package.  ``importlib.import_module("…
 * **identification**: imports only the core (not the app layer);
 * **app** (``jaxaero.io``, ``jaxaero.cli``, ``jaxaero.cases``, ``jaxaero.plotting``): may import anything;
 * inside the core, the edges of :data:`FORBIDDEN_CORE_EDGES` are forbidden (each one closed a cycle
-  hidden behind a function-local import before issue #12).
+  hidden behind a function-local import before issue #12);
+* ``jaxaero`` itself (its ``__init__``) is the façade of the core: it imports nothing at module level and
+  names its lazily resolved entry points (PEP 562) in a literal table ``_LAZY`` (name → module).  The
+  checker reads that table as imports of ``jaxaero``, so the façade obeys the core's rule, with one
+  explicit exception, :data:`FACADE_APP_EXPORTS`; and ``from jaxaero import <lazy name>`` anywhere is
+  counted as an import of the module that defines the name (so a core module cannot reach the app layer
+  through the façade).
 
 Every module must belong to exactly one layer, so a new top-level module has to be placed in the
 contract before it can be imported anywhere.  The checker itself is shown to fail on synthetic sources
@@ -26,16 +32,24 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 PACKAGES = ("jaxaero", "identification")
 
-# The core: top-level modules/subpackages of jaxaero ("jaxaero" itself is its __init__, kept import-free).
+# The core: top-level modules/subpackages of jaxaero ("jaxaero" itself is its __init__: no module-level import,
+# lazy entry points only, see _LAZY below).
 CORE = frozenset({
     "jaxaero", "jaxaero.conventions", "jaxaero._results", "jaxaero._roots", "jaxaero._validate", "jaxaero._tables",
     "jaxaero.structure", "jaxaero.aero", "jaxaero.wind", "jaxaero.forces", "jaxaero.integrate",
     "jaxaero.simulate", "jaxaero.ensemble", "jaxaero.buffeting", "jaxaero.flutter", "jaxaero.experiments",
-    "jaxaero.motion", "jaxaero.loops", "jaxaero.kinematics", "jaxaero.reliability", "jaxaero.design",
+    "jaxaero.motion", "jaxaero.kinematics", "jaxaero.reliability", "jaxaero.design",
     "jaxaero.linear_step", "jaxaero._batching", "jaxaero.xla_config",
 })
 APP = frozenset({"jaxaero.io", "jaxaero.cli", "jaxaero.cases", "jaxaero.plotting"})
 IDENTIFICATION = "identification"
+
+# Lazy re-exports of the façade that may name the app layer.  ``load_case`` is the first call of every
+# case-file workflow (README quick start), so it belongs at the top level; resolving it only when the
+# attribute is read keeps ``import jaxaero`` (and every core module) free of the app layer, and the façade
+# is not part of the core's import graph (nothing in the core imports ``jaxaero`` itself; a core module
+# writing ``from jaxaero import load_case`` is reported as importing ``jaxaero.io``).
+FACADE_APP_EXPORTS = frozenset({"jaxaero.io.load_case"})
 
 # (importer component, imported component): forbidden inside the core.
 FORBIDDEN_CORE_EDGES = {
@@ -85,7 +99,31 @@ def imports_of(module: str, source: str, is_package: bool = False) -> list[tuple
             name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", None)
             if name in ("import_module", "__import__") and isinstance(node.args[0].value, str):
                 out.append((node.lineno, node.args[0].value))
+        elif module == "jaxaero" and isinstance(node, ast.Assign) and _is_lazy_table(node):
+            out += [(k.lineno, f"{v.value}.{k.value}") for k, v in zip(node.value.keys, node.value.values)]
     return out
+
+
+def _is_lazy_table(node: ast.Assign) -> bool:
+    """``_LAZY = {"name": "module", …}`` with literal strings only (anything else fails the contract test)."""
+    if not any(isinstance(t, ast.Name) and t.id == "_LAZY" for t in node.targets):
+        return False
+    d = node.value
+    if not (isinstance(d, ast.Dict) and all(isinstance(x, ast.Constant) and isinstance(x.value, str)
+                                            for x in [*d.keys, *d.values])):
+        raise ValueError("jaxaero._LAZY must be a dict literal of strings (the contract reads it)")
+    return True
+
+
+def lazy_table(source: str) -> dict[str, str]:
+    """The façade's ``_LAZY`` table (name → defining module) from the source of ``jaxaero/__init__.py``."""
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Assign) and _is_lazy_table(node):
+            return {k.value: v.value for k, v in zip(node.value.keys, node.value.values)}
+    return {}
+
+
+LAZY = lazy_table((ROOT / "jaxaero" / "__init__.py").read_text(encoding="utf-8"))
 
 
 def component(name: str) -> str | None:
@@ -96,6 +134,8 @@ def component(name: str) -> str | None:
         return IDENTIFICATION
     if parts[0] != "jaxaero":
         return None
+    if len(parts) == 2 and parts[1] in LAZY:  # a lazy name of the façade: the module that defines it
+        return component(LAZY[parts[1]])
     return "jaxaero" if len(parts) == 1 else f"jaxaero.{parts[1]}"
 
 
@@ -125,6 +165,8 @@ def violations(module: str, source: str, is_package: bool = False) -> list[str]:
             out.append(f"{where} (module {e.args[0]!r} is in no layer: add it to the contract)")
             continue
         if ls == "core" and ld != "core":
+            if src == "jaxaero" and name in FACADE_APP_EXPORTS:
+                continue
             out.append(f"{where} (core must not import the {ld} layer)")
         elif ls == "identification" and ld == "app":
             out.append(f"{where} (identification imports only the core)")
@@ -268,3 +310,39 @@ def test_cycle_finder_finds_a_hidden_cycle():
     g = {"jaxaero.a": {"jaxaero.b"}, "jaxaero.b": {"jaxaero.c"}, "jaxaero.c": {"jaxaero.a"}, "jaxaero.d": {"jaxaero.a"}}
     assert cycles(g) == [["jaxaero.a", "jaxaero.b", "jaxaero.c"]]
     assert cycles({"jaxaero.a": {"jaxaero.b"}}) == []
+
+
+# ------------------------------------------------------------------------------------------------
+# The façade (jaxaero/__init__.py): lazy entry points, read by the checker
+# ------------------------------------------------------------------------------------------------
+
+
+def test_the_facade_imports_nothing_at_module_level():
+    # only __getattr__ imports (importlib, then the table's module); the table itself is checked above
+    tree = ast.parse((ROOT / "jaxaero" / "__init__.py").read_text(encoding="utf-8"))
+    top = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
+    assert top == [], [ast.unparse(n) for n in top]
+    assert LAZY and all(component(m) in CORE | APP for m in LAZY.values())
+    app = sorted(f"{m}.{n}" for n, m in LAZY.items() if layer(component(m)) == "app")
+    assert app == sorted(FACADE_APP_EXPORTS)
+
+
+def test_checker_reads_the_lazy_table():
+    src = '_LAZY = {"flutter_speed": "jaxaero.flutter", "read_case": "jaxaero.io"}\n'
+    assert imports_of("jaxaero", src, is_package=True) == [(1, "jaxaero.flutter.flutter_speed"),
+                                                            (1, "jaxaero.io.read_case")]
+    bad = violations("jaxaero", src, is_package=True)
+    assert len(bad) == 1 and "jaxaero.io.read_case" in bad[0] and "core must not import the app" in bad[0]
+    assert violations("jaxaero", '_LAZY = {"load_case": "jaxaero.io"}\n', is_package=True) == []
+    with pytest.raises(ValueError, match="dict literal"):
+        imports_of("jaxaero", "_LAZY = dict(a='jaxaero.io')\n", is_package=True)
+
+
+def test_a_core_module_cannot_reach_the_app_layer_through_the_facade():
+    assert component("jaxaero.load_case") == "jaxaero.io"
+    assert component("jaxaero.flutter_speed") == "jaxaero.flutter"
+    bad = violations("jaxaero.simulate", "from jaxaero import load_case\n")
+    assert len(bad) == 1 and "core must not import the app layer" in bad[0]
+    bad = violations("jaxaero.forces.unsteady", "def f():\n    from .. import flutter_speed\n")
+    assert len(bad) == 1 and "forces is below flutter" in bad[0]
+    assert violations("jaxaero.flutter.roots", "from jaxaero import RESULTS\n") == []
