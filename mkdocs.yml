@@ -44,6 +44,7 @@ plugins:
             heading_level: 2
 markdown_extensions:
   - admonition
+  - attr_list          # explicit heading ids ({#iabse-1-1a}) that docstrings and tests cite
   - tables
   - toc:
       permalink: true
@@ -55,6 +56,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts:
+      - Design (layers, protocol, numerics): concepts/design.md
       - Sign conventions and reduced quantities: concepts/conventions.md
       - Flutter-derivative conventions: concepts/flutter-derivatives.md
       - Force models and which to use: concepts/force-models.md
@@ -65,6 +67,7 @@ nav:
       - Run an ensemble on GPU or several hosts: howto/ensembles.md
       - Design TMDs and sections with exact gradients: howto/design.md
       - Probabilistic flutter (random inputs, P_f, β): howto/reliability.md
+  - Reference values and sources: reference-values.md
   - Notebooks:
       - Reproductions and how they are checked: notebooks.md
       - Flutter sensitivities (IABSE 1.1a): notebooks/flutter_sensitivity.ipynb
