@@ -1,6 +1,6 @@
 """Benchmark: Roger RFA of Theodorsen's function by variable projection vs a SciPy vector-fitting baseline.
 
-Problem: C(k) ≈ c0 + Σ_n c_n ik/(ik + b_n), b_n > 0, on 400 log-spaced k ∈ [0.01, 10] (REFERENCE_CASES:
+Problem: C(k) ≈ c0 + Σ_n c_n ik/(ik + b_n), b_n > 0, on 400 log-spaced k ∈ [0.01, 10] (docs/reference-values.md#jones:
 R.T. Jones' 2-lag approximation reaches max |C_fit − C| = 0.0145 there).
 
 * ``identification.rational.fit_theodorsen``: poles by gradient descent (Adam via

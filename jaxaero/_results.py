@@ -1,4 +1,4 @@
-"""The one status enumeration of jaxaero (DESIGN.md, "Errors").
+"""The one status enumeration of jaxaero (docs/concepts/design.md#errors).
 
 Every run mode reports its outcome as an item of :class:`RESULTS`, an :class:`equinox.Enumeration`
 (as diffrax and optimistix do): time-domain runs (:func:`jaxaero.simulate.simulate`, ensembles),

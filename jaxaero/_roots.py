@@ -1,5 +1,5 @@
 """The one differentiable root finder of jaxaero: Newton's method on optimistix/lineax, differentiated by
-the implicit function theorem (DESIGN.md, "Numerics").
+the implicit function theorem (docs/concepts/design.md#flutter).
 
 Used for the flutter point (the bordered system E(U, ω) v = 0, cᴴ v = 1 of :mod:`jaxaero.flutter.roots`),
 the static divergence speed of state-space systems (det A(U) = 0) and the static equilibrium of a deck in

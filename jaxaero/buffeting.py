@@ -160,7 +160,8 @@ class DavenportAdmittance(AbstractAdmittance):
 class DavenportAmplitudeAdmittance(DavenportAdmittance):
     """Davenport's expression multiplying the buffeting-force *amplitudes* (names
     ``"davenport-amplitude"``, ``"iabse"``): ``χ = D(f̂) = 2(7f̂ − 1 + e^{−7f̂})/(7f̂)²``, so the force
-    spectrum carries D² (IABSE TG3.1 superstructure benchmark, REFERENCE_CASES.md step 1.1a)."""
+    spectrum carries D² (IABSE TG3.1 superstructure benchmark step 1.1a,
+    docs/reference-values.md#davenport)."""
 
     def _chi(self, fhat):
         return davenport_admittance_squared(fhat)

@@ -1,7 +1,7 @@
 """Tests of jaxaero.aero: Bessel/Theodorsen, flutter derivatives, static coefficients, admittance.
 
-Every expected number comes from SciPy (independent computation), REFERENCE_CASES (published
-values), theory (limits, exact identities) or an invariant; each test says which.
+Every expected number comes from SciPy (independent computation), published values
+(docs/reference-values.md#analytic), theory (limits, exact identities) or an invariant; each test says which.
 """
 
 
@@ -97,7 +97,7 @@ def test_theodorsen_vs_scipy():
     [(0.1, 0.831924 - 0.172302j), (0.5, 0.597936 - 0.150710j), (1.0, 0.539435 - 0.100273j)],
 )
 def test_theodorsen_reference_values(k, ref):
-    # REFERENCE_CASES (published to 6 decimals)
+    # published to 6 decimals (docs/reference-values.md#theodorsen)
     assert abs(complex(theodorsen(k)) - ref) < 1e-6
 
 
@@ -111,7 +111,7 @@ def test_theodorsen_limits():
 
 
 def test_theodorsen_jones_approximation():
-    # R.T. Jones two-lag approximation (REFERENCE_CASES); approximation, |error| < 0.02
+    # R.T. Jones two-lag approximation (docs/reference-values.md#jones); approximation, |error| < 0.02
     k = np.logspace(-3, 2, 300)
     jones = 1 - 0.165 * 1j * k / (1j * k + 0.0455) - 0.335 * 1j * k / (1j * k + 0.3)
     assert np.max(np.abs(np.asarray(theodorsen(k)) - jones)) < 0.02
@@ -437,7 +437,7 @@ def test_polynomial_and_linear():
 def test_sears_vs_scipy_and_identity():
     k = np.logspace(-3, np.log10(50.0), 300)
     H0, H1 = sp.hankel2(0, k), sp.hankel2(1, k)
-    ref = 2 / (np.pi * k * (H0 - 1j * H1))  # SciPy, REFERENCE_CASES formula
+    ref = 2 / (np.pi * k * (H0 - 1j * H1))  # SciPy, the formula of docs/reference-values.md#sears
     S = np.asarray(sears(k))
     np.testing.assert_allclose(S, ref, rtol=1e-9, atol=1e-9)
     # theory: S = (J0 - i J1) C + i J1 (Sears referred to mid-chord)

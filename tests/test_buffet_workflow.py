@@ -2,7 +2,7 @@
 with the wind in `[turbulence]`, the admittance in `[aero.admittance]`, span models from a modes CSV,
 frequency-domain by default, Monte Carlo on request with the comparison explained, UNSTABLE above U_cr.
 
-Reference numbers: the IABSE TG3.1 step 1.1a benchmark RMS responses (REFERENCE_CASES.md, quoted below);
+Reference numbers: the IABSE TG3.1 step 1.1a benchmark RMS responses (docs/reference-values.md#iabse-1-1a-buffeting);
 the state-space flutter speed of the K17 cantilever QS model (an independent computation:
 ``jaxaero flutter --method state-space``); the Monte Carlo interval (statistics); physical invariants
 (mirror symmetry of σ along a symmetric girder, zero σ at simply supported ends).
@@ -19,8 +19,8 @@ import pytest
 from jaxaero.cli import main
 from jaxaero.io import embedded_case_path, load_case
 
-# REFERENCE_CASES.md, "IABSE Task Group 3.1 superstructure benchmark, step 1.1a": benchmark RMS responses
-# (frequency domain) at U = 15, 30, 45, 60, 75 m/s, "vertical 0.2603, 0.7780, 1.3404, 2.1601, 4.4848 m;
+# docs/reference-values.md#iabse-1-1a-buffeting (IABSE TG3.1 superstructure benchmark, step 1.1a): benchmark RMS
+# responses (frequency domain) at U = 15, 30, 45, 60, 75 m/s, "vertical 0.2603, 0.7780, 1.3404, 2.1601, 4.4848 m;
 # torsional·B/2 0.0419, 0.2027, 0.4792, 0.9306, 2.8414 m", tolerance vertical 10 %, torsional 20 %.
 IABSE_U = [15.0, 30.0, 45.0, 60.0, 75.0]
 IABSE_Z = [0.2603, 0.7780, 1.3404, 2.1601, 4.4848]

@@ -108,8 +108,9 @@ def test_flat_plate_fd_self_excited_tends_to_quasi_steady():
 
 
 def test_fd_buffeting_runs_with_two_dof_flat_plate_and_davenport():
-    # IABSE-1.1a-like set-up (REFERENCE_CASES): FDs + Davenport admittance + vertical turbulence only;
-    # invariants: aerodynamic damping from FDs lowers σ_z relative to no self-excited forces; finite output
+    # IABSE-1.1a-like set-up (docs/reference-values.md#iabse-1-1a): FDs + Davenport admittance + vertical
+    # turbulence only; invariants: aerodynamic damping from FDs lowers σ_z relative to no self-excited forces;
+    # finite output
     st = section_model(22740.0, 2.47e6, [0.100, 0.278], 0.003, dofs="zt")
     lst = LinearSteady(LinearStaticCoefficients.flat_plate(), B, rho=RHO)
     spec_w = VonKarmanSpectrum((1e-6, 1e-6, 0.05), (1.0, 1.0, 20.0))
@@ -225,8 +226,8 @@ def test_davenport_readings_by_name():
 
 
 def _iabse_section():
-    # REFERENCE_CASES.md step 1.1a: B = 31 m, m = 22 740 kg/m, I = 2.47e6 kg m²/m, 0.100/0.278 Hz, ζ = 0.3 %,
-    # Theodorsen FDs; reported flutter speed 77.45 m/s
+    # IABSE 1.1a (docs/reference-values.md#iabse-1-1a): B = 31 m, m = 22 740 kg/m, I = 2.47e6 kg m²/m, 0.100/0.278 Hz,
+    # ζ = 0.3 %, Theodorsen FDs; reported flutter speed 77.45 m/s
     st = section_model(22740.0, 2.47e6, [0.100, 0.278], 0.003, dofs="zt")
     lst = LinearSteady(LinearStaticCoefficients.flat_plate(), B, rho=RHO)
     aero = BuffetingAerodynamics(lst, B, DavenportAmplitudeAdmittance(),

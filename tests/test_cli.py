@@ -328,8 +328,8 @@ def test_help_epilog_states_the_exit_codes(capsys):
 
 @pytest.mark.slow  # ≥ 15 s under load (compilation-bound); CI runs it in the slow pass
 def test_flutter_exit_code_follows_the_status(capsys, monkeypatch):
-    # IABSE 1.1a (REFERENCE_CASES.md): U_cr ≈ 77.2 m/s, static divergence ≈ 90 m/s; the p-k sweep starts at
-    # U_max / n_sweep. All three runs share one compiled program (only U_max changes).
+    # IABSE 1.1a (docs/reference-values.md#iabse-1-1a-flutter): U_cr ≈ 77.2 m/s, static divergence ≈ 90 m/s; the p-k
+    # sweep starts at U_max / n_sweep. All three runs share one compiled program (only U_max changes).
     from jaxaero.cli import _aot
 
     def flutter(*flags):

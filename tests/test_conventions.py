@@ -1,8 +1,8 @@
 """Tests of jaxaero.conventions: reduced quantities and exact flutter-derivative conversions.
 
 Sources of the expected numbers are stated per test: "theory" (the defining equations quoted in
-conventions.py / the brief: D10 eq. 2, D13 eqs. 1-3, Simiu & Scanlan), "invariant" (round trips,
-force equality) or REFERENCE_CASES (Theodorsen flat plate).
+conventions.py and docs/concepts/flutter-derivatives.md: D10 eq. 2, D13 eqs. 1-3, Simiu & Scanlan),
+"invariant" (round trips, force equality) or a published formula (docs/reference-values.md#flat-plate-derivatives).
 """
 
 import itertools
@@ -102,7 +102,7 @@ def test_simiu_sign_set():
 
 
 def test_zasso_explicit_entries():
-    # theory (brief / D10 eq. 2, D13 eqs. 1-3 with the uniform index map), entry by entry
+    # theory (D10 eq. 2, D13 eqs. 1-3 with the uniform index map), entry by entry
     vals, K = _random_fds(())
     P, H, A = vals
     z = np.asarray(cv.from_canonical(vals, K, "zasso"))
@@ -190,7 +190,7 @@ def test_zasso_requires_positive_K():
 
 
 # ------------------------------------------------------------------------------------------------
-# Flat plate (Theodorsen, REFERENCE_CASES formulas in simiu-scanlan) through the conversions
+# Flat plate (Theodorsen; simiu-scanlan formulas, docs/reference-values.md#flat-plate-derivatives) through conversions
 # ------------------------------------------------------------------------------------------------
 
 K_SMALL = np.array([1e-2, 1e-3, 1e-4, 1e-5])
@@ -215,7 +215,8 @@ def test_flat_plate_quasi_steady_limits_all_conventions():
 
 
 def test_flat_plate_zasso_h4_exact():
-    # theory: h4* = (2/pi) H4* = 1 + 4 G/K exactly (H4* = (pi/2)(1 + 4G/K), REFERENCE_CASES)
+    # theory: h4* = (2/pi) H4* = 1 + 4 G/K exactly
+    # (H4* = (pi/2)(1 + 4G/K), docs/reference-values.md#flat-plate-derivatives)
     K = np.array([0.05, 0.3, 1.0, 2.5, 8.0])
     _, G = theodorsen_FG(K / 2)
     z = np.asarray(cv.from_canonical(cv.to_canonical(flat_plate_derivatives_simiu(K), K,

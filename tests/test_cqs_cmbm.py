@@ -186,7 +186,8 @@ def test_lf_model_k_star_option():
 
 @functools.cache
 def _k17_system():
-    # K17-like section (REFERENCE_CASES.md) with flat-plate FDs: its heave branch keeps a p-k root up to flutter
+    # K17-like section (docs/reference-values.md#k17) with flat-plate FDs: its heave branch keeps a p-k root up to
+    # flutter
     st = section_model(28710.0, 2.992e6, (0.444, 0.913), 0.01, dofs="zt")
     return st, fl.DerivativeSystem(st, FlatPlateDerivatives(), B, RHO)
 

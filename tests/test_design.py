@@ -380,7 +380,7 @@ def test_design_section_gradients_vs_fd_and_similarity():
     vg = jax.jit(jax.value_and_grad(ucr))
     p0 = jnp.array([0.278, 1.0, 1.0, 1.0, 0.0])
     u0, g = vg(p0)
-    assert float(u0) == pytest.approx(77.45, abs=0.3)  # REFERENCE_CASES step 1.1a (Theodorsen): 77.45 m/s
+    assert float(u0) == pytest.approx(77.45, abs=0.3)  # docs/reference-values.md#iabse-1-1a-flutter: 77.45 m/s
     for i in range(4):
         e = jnp.zeros(5).at[i].set(1e-6)
         fd = (float(vg(p0 + e)[0]) - float(vg(p0 - e)[0])) / 2e-6

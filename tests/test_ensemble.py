@@ -26,8 +26,8 @@ from jaxaero.simulate import simulate
 from jaxaero.structure import section_model
 from jaxaero.wind import DavenportCoherence, SpectralRepresentation, VonKarmanSpectrum
 
-# K17-like 3-DOF section (REFERENCE_CASES: B = 33.15 m, m = 28.71 t/m, I = 2992 t·m²/m, 0.401/0.444/0.913 Hz,
-# ζ = 1 %), linear static coefficients (qualitative), LQS with aerodynamic centre at B/4
+# K17-like 3-DOF section (docs/reference-values.md#k17: B = 33.15 m, m = 28.71 t/m, I = 2992 t·m²/m,
+# 0.401/0.444/0.913 Hz, ζ = 1 %), linear static coefficients (qualitative), LQS with aerodynamic centre at B/4
 B = 33.15
 STRUCT = section_model(28710.0, 2.992e6, [0.401, 0.444, 0.913], 0.01)
 MODEL = LinearQuasiSteady(LinearStaticCoefficients([0.8, -0.2, 0.05], [0.5, 4.0, 1.0]), B, rho=1.225,

@@ -35,7 +35,7 @@ from jaxaero.io import load_case
 from jaxaero.io.tables import read_flutter_derivatives_csv, write_flutter_derivatives_csv
 from jaxaero.structure import section_model
 
-# IABSE 1.1a section (REFERENCE_CASES.md): B = 31 m, rho = 1.22, m = 22740 kg/m, I = 2.47e6 kg m²/m
+# IABSE 1.1a section (docs/reference-values.md#iabse-1-1a): B = 31 m, rho = 1.22, m = 22740 kg/m, I = 2.47e6 kg m²/m
 B, RHO, M, I = 31.0, 1.22, 22740.0, 2.47e6
 FZ, FT, ZETA = 0.100, 0.278, 0.003
 KTAB = np.geomspace(0.08, 12.0, 48)
@@ -130,7 +130,7 @@ def test_flutter_speed_unchanged_by_truncating_the_low_K_end():
     assert status_name(full.status) == status_name(short.status) == "successful"
     assert float(short.K_cr) > float(KTAB[12])
     np.testing.assert_allclose(float(short.U_cr), float(full.U_cr), rtol=1e-6)
-    # REFERENCE_CASES: Theodorsen flat plate, IABSE 1.1a U_cr = 77.45 m/s (reported; within 0.5 %)
+    # docs/reference-values.md#iabse-1-1a-flutter: Theodorsen flat plate, U_cr = 77.45 m/s (reported; within 0.5 %)
     assert abs(float(full.U_cr) / 77.45 - 1) < 5e-3
 
 

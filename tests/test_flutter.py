@@ -1,6 +1,6 @@
 """Flutter: state-space eigen analysis, p-k / determinant root, differentiable U_cr, statuses.
 
-Where each expected number comes from is said in a comment: theory, REFERENCE_CASES.md, an independent
+Where each expected number comes from is said in a comment: theory, docs/reference-values.md, an independent
 computation (scipy.linalg.eig, finite differences, the simulator) or an invariant.
 """
 
@@ -39,7 +39,7 @@ from jaxaero.structure import (
     typical_section,
 )
 
-# IABSE 1.1a (REFERENCE_CASES.md)
+# IABSE 1.1a (docs/reference-values.md#iabse-1-1a)
 B, RHO, M, I = 31.0, 1.22, 22740.0, 2.47e6
 FZ, FT, ZETA = 0.100, 0.278, 0.003
 U_REF = 77.45
@@ -103,8 +103,8 @@ def test_fd_matrix_arrangement_roundtrip():
 
 
 def test_jones_rfa_equals_theodorsen_formula_with_jones_C():
-    # theory: the REFERENCE_CASES flat-plate FD formulas with F + iG replaced by Jones' C(k)
-    # must equal the Roger-form realisation of the same aerodynamics, exactly.
+    # theory: the flat-plate FD formulas (docs/reference-values.md#flat-plate-derivatives) with F + iG replaced by
+    # Jones' C(k) must equal the Roger-form realisation of the same aerodynamics, exactly.
     K = np.array([0.1, 0.4, 1.0, 3.0])
     k = K / 2
     C = 1 - 0.165 * 1j * k / (1j * k + 0.0455) - 0.335 * 1j * k / (1j * k + 0.3)
@@ -152,7 +152,7 @@ def test_eigen_sweep_matches_scipy_and_tracks_continuously():
 
 @pytest.mark.slow  # ≥ 15 s under load (compilation-bound); CI runs it in the slow pass
 def test_iabse_state_space_rfa_within_one_percent():
-    # REFERENCE_CASES: IABSE 1.1a U_cr = 77.45 m/s (participants within ~1 %).
+    # docs/reference-values.md#iabse-1-1a-flutter: U_cr = 77.45 m/s (participants within ~1 %).
     r = fl.flutter_speed(fl.RationalSystem(iabse_structure(), flat_plate_jones(), B, RHO), U_MAX)
     assert r.status == RESULTS.successful
     assert abs(float(r.U_cr) / U_REF - 1) < 0.01  # Jones: 76.68 m/s, −0.996 %
@@ -219,7 +219,7 @@ def test_iabse_fd_route_within_one_percent(tab_result):
     r = tab_result
     assert r.status == RESULTS.successful
     assert int(r.n_unresolved) == 0 and r.message() == "success"  # every sweep crossing below U_cr resolved
-    assert abs(float(r.U_cr) / U_REF - 1) < 0.01  # REFERENCE_CASES
+    assert abs(float(r.U_cr) / U_REF - 1) < 0.01  # docs/reference-values.md#iabse-1-1a-flutter
     # root check (invariant): E(U_cr, ω_cr) v = 0 for the flutter mode; with the analytic Theodorsen FDs
     # (instead of the spline table) the same point is a root to the table's interpolation accuracy
     E = np.asarray(call(fl.DerivativeSystem(iabse_structure(), flat_table(), B, RHO).impedance, r.U_cr, r.omega_cr))
@@ -443,7 +443,8 @@ def test_reference_axis_shift_invariance():
 
 
 def test_selberg():
-    # theory/REFERENCE_CASES: Selberg (Dyrbye & Hansen variant) for the IABSE plate, a few % from 77.45
+    # theory: Selberg (Dyrbye & Hansen variant) for the IABSE plate, a few % from 77.45
+    # (docs/reference-values.md#iabse-1-1a-flutter)
     u = float(fl.selberg(B, M, I, FZ, FT, RHO))
     assert abs(u / U_REF - 1) < 0.03
 
@@ -465,7 +466,8 @@ def test_cli_json(capsys):
     out = json.loads(capsys.readouterr().out)
     for key in ("U_cr", "f_cr", "K_cr", "status", "method", "sensitivities"):
         assert key in out
-    assert out["status"] == "successful" and abs(out["U_cr"] / U_REF - 1) < 0.01  # REFERENCE_CASES
+    # docs/reference-values.md#iabse-1-1a-flutter
+    assert out["status"] == "successful" and abs(out["U_cr"] / U_REF - 1) < 0.01
     args = parser.parse_args(["flutter", "--json", "--method", "rfa", "--u-max", "50"])
     assert flutter_cli.run(args) == 0
     out = json.loads(capsys.readouterr().out)

@@ -1,4 +1,4 @@
-"""Case files (TOML + CSV): embedded cases against REFERENCE_CASES.md, path loading, validation messages,
+"""Case files (TOML + CSV): embedded cases against docs/reference-values.md, path loading, validation messages,
 result CSV round trip."""
 
 import math
@@ -50,7 +50,7 @@ def test_embedded_case_loads_cites_source_and_runs(name):
 
 
 def test_iabse_structure_matches_reference():
-    # REFERENCE_CASES (IABSE 1.1a): B = 31 m, rho = 1.22, m = 22740 kg/m, I = 2.47e6 kg m^2/m,
+    # docs/reference-values.md#iabse-1-1a: B = 31 m, rho = 1.22, m = 22740 kg/m, I = 2.47e6 kg m^2/m,
     # f = 0.100 / 0.278 Hz by eigen-analysis, zeta 0.3 %, C_L' = 2 pi, C_M' = pi/2, Theodorsen FDs.
     c = load_case("iabse-1.1a")
     assert (c.B, c.rho, c.alpha0) == (31.0, 1.22, 0.0)

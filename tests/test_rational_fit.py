@@ -1,6 +1,6 @@
 """Variable-projection RFA identification (identification.rational).
 
-Sources of the expected numbers: REFERENCE_CASES.md ("Analytic references": R.T. Jones' two-lag
+Sources of the expected numbers: docs/reference-values.md#jones (R.T. Jones' two-lag
 approximation has max |C_fit − C| = 0.0145 on k ∈ [0.01, 10]; issue 4 acceptance 0.015 / 0.002),
 finite differences (gradient), the generating parameters of synthetic data, and invariants.
 """
@@ -28,7 +28,7 @@ def _theodorsen_err(fit):
 
 
 def test_theodorsen_two_lags_jones_like():
-    # REFERENCE_CASES: Jones' 2-lag fit reaches 0.0145; acceptance ≤ 0.015 on k ∈ [0.01, 10].
+    # docs/reference-values.md#jones: Jones' 2-lag fit reaches 0.0145; acceptance ≤ 0.015 on k ∈ [0.01, 10].
     fit, a, b = fit_theodorsen(2, k=np.geomspace(0.01, 10.0, 200), n_restarts=2)
     assert _theodorsen_err(fit) <= 0.015
     # Jones-like: C(0) = c0 + 0 ≈ 1 and C(∞) = c0 − Σa ≈ 1/2 (theory), poles of the Jones order 0.05–0.3
@@ -194,7 +194,7 @@ def test_minimax_theodorsen_beats_least_squares_and_vector_fitting():
 
 @pytest.mark.slow  # long reproduction (≈8 s on 2 cores): `pytest -m slow` in CI (#17)
 def test_minimax_theodorsen_two_lags_beats_jones():
-    # REFERENCE_CASES: Jones' 2 lags reach 0.0145 on k ∈ [0.01, 10]; the minimax 2-lag fit (measured
+    # docs/reference-values.md#jones: Jones' 2 lags reach 0.0145 on k ∈ [0.01, 10]; the minimax 2-lag fit (measured
     # 0.0068) is well below it and below the least-squares one (0.0109); its 3 largest peaks equioscillate.
     # Shared poles with a second, all-zero entry (an unmeasured FD row): it is fitted exactly (r = 0) and
     # must neither break the per-entry Lawson weights nor change the Theodorsen entry's fit.

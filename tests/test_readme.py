@@ -29,7 +29,7 @@ def test_python_example_runs_and_agrees_with_finite_differences():
     scope = {}
     exec(compile(_blocks("python")[0], "README.md", "exec"), scope)  # noqa: S102
     res = scope["res"]
-    # IABSE 1.1a published value 77.45 m/s (REFERENCE_CASES.md): within 1 %
+    # IABSE 1.1a published value 77.45 m/s (docs/reference-values.md#iabse-1-1a-flutter): within 1 %
     assert abs(float(res.U_cr) - 77.45) < 0.01 * 77.45
     assert jax.config.jax_enable_x64
     # the sensitivity w.r.t. the torsional frequency by central finite differences

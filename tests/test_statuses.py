@@ -2,8 +2,8 @@
 
 Every expected value comes from theory (the still-air eigenvalues of an uncoupled mode are
 λ = ω(−ζ ± i√(1−ζ²)), so ζ < 0 grows from U = 0), an invariant (a batch member is the unbatched run) or
-the published IABSE 1.1a flutter speed (REFERENCE_CASES.md: U_cr ≈ 77.45 m/s, so a sweep that starts at
-85 m/s starts above the instability).
+the published IABSE 1.1a flutter speed (docs/reference-values.md#iabse-1-1a-flutter: U_cr ≈ 77.45 m/s, so a sweep
+that starts at 85 m/s starts above the instability).
 """
 
 import functools
@@ -31,7 +31,7 @@ from jaxaero.structure import (
     typical_section,
 )
 
-# IABSE 1.1a (REFERENCE_CASES.md)
+# IABSE 1.1a (docs/reference-values.md#iabse-1-1a)
 B, RHO, M, I = 31.0, 1.22, 22740.0, 2.47e6
 FZ, FT, ZETA = 0.100, 0.278, 0.003
 U_MAX = 120.0
@@ -87,7 +87,7 @@ def test_still_air_instability_flag_is_theory():
 def test_traced_non_psd_damping_or_high_u_min_in_vmap_is_a_status_not_a_flutter_speed():
     # today's main: a heave damping of −c_z (C not positive semi-definite, traced so not refused) gives
     # "flutter at 76.57 m/s, successful" although the deck grows from U = 0 (the flat plate's aerodynamic heave
-    # damping hides it only above ~1 m/s); a sweep from U_min = 85 m/s > U_cr ≈ 77 m/s (REFERENCE_CASES; U_d ≈
+    # damping hides it only above ~1 m/s); a sweep from U_min = 85 m/s > U_cr ≈ 77 m/s (IABSE 1.1a; U_d ≈
     # 90 m/s above it) gave "static divergence".  Neither has a flutter onset to bracket.
     base = typical_section(M, I, FZ, FT, ZETA)
 
@@ -103,7 +103,7 @@ def test_traced_non_psd_damping_or_high_u_min_in_vmap_is_a_status_not_a_flutter_
     assert np.all(np.isnan(np.asarray(out.U_cr[1:3]))) and np.all(np.isnan(np.asarray(out.omega_cr[1:3])))
     # invariant: identical designs give identical results whatever their neighbours in the batch
     assert float(out.U_cr[0]) == float(out.U_cr[3])
-    assert abs(float(out.U_cr[0]) / 77.45 - 1) < 0.01  # REFERENCE_CASES IABSE 1.1a, participants within ~1 %
+    assert abs(float(out.U_cr[0]) / 77.45 - 1) < 0.01  # docs/reference-values.md#iabse-1-1a-flutter: within ~1 %
     assert "already unstable at the lowest speed" in RESULTS[RESULTS.unstable_at_u_min]
 
 
@@ -276,7 +276,7 @@ def test_flutter_cli_rejects_bad_speed_range_and_sweep_size(capsys):
 def test_flutter_cli_sensitivities_without_flutter_are_null_with_a_status(capsys):
     from jaxaero.cli import main
 
-    # IABSE 1.1a: U_cr ≈ 77 m/s, U_d ≈ 90 m/s (REFERENCE_CASES) → nothing below 50 m/s
+    # IABSE 1.1a: U_cr ≈ 77 m/s, U_d ≈ 90 m/s (docs/reference-values.md#iabse-1-1a-flutter) → nothing below 50 m/s
     assert main(["flutter", "--u-max", "50", "--sensitivities", "--json"]) == 0
     text = capsys.readouterr().out
 

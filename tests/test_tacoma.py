@@ -3,7 +3,7 @@ LU (Roger RFA) model built from a case file.
 
 Where the numbers come from:
 * B = 12.3 m, m = 5758 kg/m, I = m (0.4 B)², f = 0.2684 / 0.5873 Hz, ζ = 0.5 %, C_L' = 3.0, C_M' = 1.12:
-  M25 Tables 1–2 and the case file (inertia assumed, REFERENCE_CASES M25).
+  M25 Tables 1–2 and the case file (inertia assumed, docs/reference-values.md#m25).
 * The FD formula (scaled Theodorsen flat plate + ΔQ_Mθ(p) = c0 p + c1 p/(p + 0.3) + c2 p/(p + 2)) and
   its constants c0, c1, c2: the CSV header / scripts/tacoma_derivatives.py, calibrated there to
   U_cr = 19.0 m/s (the speed observed at the collapse, M25) with A2* changing sign near V_r = 2.2.

@@ -1,7 +1,7 @@
 """LU force model (jaxaero.forces.unsteady), FFT vs RFA admittance buffeting, CQS/MQS helpers.
 
 Sources of the expected numbers: theory (Theodorsen flat-plate FDs, exact for harmonic motion),
-REFERENCE_CASES.md (IABSE 1.1a U_cr = 77.45 m/s; K17: FFT and RFA buffeting agree after the transient),
+docs/reference-values.md (IABSE 1.1a U_cr = 77.45 m/s; K17: FFT and RFA buffeting agree after the transient),
 independent computations (the tabulated-FD flutter route, RationalSystem eigenvalues, LQS forces) and
 invariants (Hermitian symmetry, linearity).
 """
@@ -37,7 +37,7 @@ from jaxaero.simulate import simulate, simulate_forced
 from jaxaero.structure import section_model
 from jaxaero.wind.deterministic import SteadyWind, TimeSeriesWind
 
-# IABSE 1.1a (REFERENCE_CASES.md)
+# IABSE 1.1a (docs/reference-values.md#iabse-1-1a)
 B, RHO, M, I = 31.0, 1.22, 22740.0, 2.47e6
 FZ, FT, ZETA = 0.100, 0.278, 0.003
 U_REF = 77.45
@@ -122,7 +122,7 @@ def lu_flutter():
 
 def test_lu_flutter_matches_tabulated_fd_route(lu_flutter):
     # independent: the frequency-domain (tabulated FD) flutter analysis of the flutter module;
-    # REFERENCE_CASES: IABSE 1.1a 77.45 m/s
+    # docs/reference-values.md#iabse-1-1a-flutter: 77.45 m/s
     _, r = lu_flutter
     KTAB = np.geomspace(0.08, 12.0, 48)
     tab = TabulatedFlutterDerivatives(KTAB, np.asarray(FlatPlateDerivatives()(KTAB)))
@@ -193,7 +193,7 @@ def _wind_record(U=30.0, dt=0.05, n=3000, seed=3):
 
 
 def test_fft_admittance_matches_rfa_admittance():
-    # REFERENCE_CASES (K17): FFT-admittance buffeting equals RFA-admittance buffeting after the transient
+    # K17 eq. 16 (text to Fig. 12): FFT-admittance buffeting equals RFA-admittance buffeting after the transient
     U, dt = 30.0, 0.05
     t, u, w = _wind_record(U, dt)
     n = t.size

@@ -17,7 +17,7 @@ same frequency.  Frequencies are dimensionless:
   force amplitudes then carry ``chi = sqrt(D)``.
 * ``"davenport-amplitude"`` (alias ``"iabse"``) -- D multiplies the buffeting-force *amplitudes*, so
   the force spectrum carries D^2.  This is what the IABSE Task Group 3.1 superstructure benchmark does
-  (Diana et al., Struct. Eng. Int. 2020; step 1.1a of REFERENCE_CASES.md): with this reading the
+  (Diana et al., Struct. Eng. Int. 2020; docs/reference-values.md#davenport): with this reading the
   benchmark's RMS responses are reproduced (vertical within 6 %, torsional within 17 % at 15-75 m/s),
   with the other the torsional RMS comes out 8-28 % high.
 """
@@ -96,7 +96,7 @@ def davenport_admittance_squared(fhat: ArrayLike) -> Float[Array, "*shape"]:
     (``"davenport"``) or as the amplitude chi itself (``"davenport-amplitude"``, IABSE TG3.1): see the
     module docstring for the two readings and their sources.
 
-    ``fhat = f B / U`` (REFERENCE_CASES, IABSE TG3.1 benchmark buffeting).  The 0/0 at
+    ``fhat = f B / U`` (IABSE TG3.1 benchmark buffeting, docs/reference-values.md#davenport).  The 0/0 at
     ``fhat = 0`` is removed with the Taylor series ``sum_n 2 (-x)^n / (n + 2)!`` (x = 7 fhat) for
     ``x < 0.5``, so the function is finite, equals 1 at 0 and is smooth (differentiable) everywhere.
     """

@@ -117,8 +117,8 @@ def flat_plate_derivatives_simiu(K: ArrayLike) -> Float[Array, "*shape 3 6"]:
     """Theodorsen flat-plate flutter derivatives in the **Simiu & Scanlan** convention.
 
     h and L positive downward, theta and M nose-up, rotation about mid-chord, forces normalised by
-    ``1/2 rho U^2 B`` (and ``B^2`` for M); ``F + iG = C(k)``, ``k = K/2`` (REFERENCE_CASES,
-    "Analytic references"):
+    ``1/2 rho U^2 B`` (and ``B^2`` for M); ``F + iG = C(k)``, ``k = K/2``
+    (docs/reference-values.md#flat-plate-derivatives):
 
         H1* = -2 pi F/K,  H2* = -(pi/2K)(1 + F + 4G/K),  H3* = -(2 pi/K^2)(F - KG/4),
         H4* = (pi/2)(1 + 4G/K),  A1* = pi F/(2K),  A2* = -(pi/8K)(1 - F - 4G/K),

@@ -1,6 +1,6 @@
 """Roger rational-function approximation (RFA) of the self-excited section forces and its lag states.
 
-Non-dimensional form (DESIGN.md, "aero/rational.py"; K17 eqs. 7–8, M25 eqs. 5–8).  With
+Non-dimensional form (K17 eqs. 7–8, M25 eqs. 5–8).  With
 ``q̂ = (y/B, z/B, θ)`` the section motion and ``F̂ = (D/(½ρU²B), L/(½ρU²B), M/(½ρU²B²))`` the forces
 (signs of :mod:`jaxaero.conventions`: y along wind, z and L up, θ and M nose-up), the self-excited forces
 in the Laplace domain of the dimensionless time ``τ = tU/B`` are
@@ -52,7 +52,7 @@ __all__ = [
 ]
 
 #: R.T. Jones' two-lag approximation C(k) ≈ 1 − 0.165 ik/(ik + 0.0455) − 0.335 ik/(ik + 0.3)
-#: (REFERENCE_CASES, "Analytic references"), as (amplitudes, poles in k).
+#: (NACA Report 681; docs/reference-values.md#jones), as (amplitudes, poles in k).
 JONES_COEFFICIENTS = ((0.165, 0.335), (0.0455, 0.3))
 
 # (row, column) -> FD index (1-based) of the stiffness and damping arrangements.

@@ -235,7 +235,7 @@ class LinearStaticCoefficients(AbstractStaticCoefficients):
         slopes: (3,) ``(C_D', C_L', C_M')`` per rad.
         alpha0: reference angle [rad] (default 0).
 
-    Example: IABSE TG3.1 flat plate (REFERENCE_CASES): ``values = (0, 0, 0)``,
+    Example: IABSE TG3.1 flat plate (docs/reference-values.md#iabse-1-1a): ``values = (0, 0, 0)``,
     ``slopes = (0, 2 pi, pi/2)``; see :meth:`flat_plate`.
     """
 

@@ -1,7 +1,7 @@
 """Theodorsen's circulation function ``C(k)`` of the thin aerofoil in harmonic motion.
 
-``C(k) = H1^(2)(k) / (H1^(2)(k) + i H0^(2)(k)) = F(k) + i G(k)`` (Theodorsen 1935; REFERENCE_CASES
-"Analytic references"), with ``k = omega b / U = K / 2`` the reduced frequency on the half-chord
+``C(k) = H1^(2)(k) / (H1^(2)(k) + i H0^(2)(k)) = F(k) + i G(k)`` (Theodorsen 1935, NACA Report 496;
+docs/reference-values.md#theodorsen), with ``k = omega b / U = K / 2`` the reduced frequency on the half-chord
 ``b = B/2`` (``K = B omega / U``, :func:`jaxaero.conventions.reduced_frequency`).  Built on the in-house
 Bessel functions of :mod:`jaxaero.aero._bessel`; jit/vmap/grad compatible.  Its rational (R.T. Jones,
 multi-lag) approximations are in :mod:`jaxaero.aero.rational`.
@@ -51,8 +51,8 @@ def theodorsen(k: ArrayLike) -> Array:
     """Theodorsen's circulation function C(k) = H1^(2)(k) / (H1^(2)(k) + i H0^(2)(k)) (complex).
 
     ``k = omega b / U = K/2``, real ``k > 0``.  See :func:`theodorsen_FG`.
-    REFERENCE_CASES: C(0.1) = 0.831924 - 0.172302i, C(0.5) = 0.597936 - 0.150710i,
-    C(1) = 0.539435 - 0.100273i.
+    Reference values (docs/reference-values.md#theodorsen): C(0.1) = 0.831924 - 0.172302i,
+    C(0.5) = 0.597936 - 0.150710i, C(1) = 0.539435 - 0.100273i.
     """
     F, G = theodorsen_FG(k)
     return jax.lax.complex(F, G)

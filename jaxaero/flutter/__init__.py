@@ -1,4 +1,4 @@
-"""Flutter and divergence of bridge decks (DESIGN.md, "Numerics"): state-space eigen analysis, p-k /
+"""Flutter and divergence of bridge decks (docs/concepts/design.md#flutter): state-space eigen analysis, p-k /
 flutter-determinant analysis with flutter derivatives, and differentiable roots U_cr, U_divergence.
 
 Modules, along the concepts:

@@ -1,4 +1,4 @@
-"""The force-model protocol v2 shared by every aerodynamic model (DESIGN.md, "The force-model protocol").
+"""The force-model protocol v2 shared by every aerodynamic model (docs/concepts/design.md#force-model-protocol).
 
 A force model is a final ``eqx.Module`` whose fields are its parameters (a differentiable pytree).  It
 maps the time, the section kinematics and the local wind to section forces per unit length, possibly
