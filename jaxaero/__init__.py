@@ -1,6 +1,6 @@
 """jaxaero: differentiable bridge-deck aerodynamics.
 
-The package is layered (docs/concepts/design.md, "Layers"; enforced on the source by
+The package is layered (docs/concepts/design.md#layers; enforced on the source by
 tests/test_layering.py, function-local imports included):
 
 * **core** — :mod:`~jaxaero.conventions`, :mod:`~jaxaero._results`, :mod:`~jaxaero._validate`,

@@ -1,4 +1,4 @@
-"""The import contract of the layered package (docs/concepts/design.md, "Layers"), checked on the source.
+"""The import contract of the layered package (docs/concepts/design.md#layers), checked on the source.
 
 Every module of ``jaxaero`` and ``identification`` is parsed with :mod:`ast`; *every* import counts —
 module level, inside functions and methods, under ``if TYPE_CHECKING`` — and relative imports are
