@@ -23,7 +23,8 @@ from jaxaero.structure import ModalStructure
 from jaxaero.wind import HarmonicWind, TimeSeriesWind
 
 DATA = pathlib.Path(__file__).parent / "data"
-EMBEDDED = ["costa2022-skew", "diana2010-section", "diana2013-fullscale", "iabse-1.1a", "kavrakov2017-cantilever", "span-girder-demo",
+EMBEDDED = ["costa2022-skew", "diana2010-section", "diana2013-fullscale", "iabse-1.1a", "kavrakov2017-cantilever",
+            "span-girder-demo",
             "tacoma-mataich2025"]
 
 

@@ -132,7 +132,9 @@ def test_registry_names_errors_and_replacement(toy):
 def test_needs_are_checked_before_building():
     flat_plate = LinearStaticCoefficients(np.zeros(3), np.array([0.0, 2 * np.pi, np.pi / 2]))
     ctx = registry.ModelContext(static_coefficients=flat_plate, B=31.0, where="deck.toml")
-    with pytest.raises(ValueError, match=r"deck.toml: model 'LU' needs \[aero.flutter_derivatives\] .* or an explicit \[model.rfa\]"):
+    with pytest.raises(ValueError,
+                       match=r"deck.toml: model 'LU' needs \[aero.flutter_derivatives\] .* "
+                             r"or an explicit \[model.rfa\]"):
         registry.build_model("LU", ctx)
     with pytest.raises(ValueError, match="deck.toml: model 'CQS' needs flutter derivatives"):
         registry.build_model("CQS", ctx)
@@ -228,7 +230,9 @@ def test_case_file_keys_follow_the_registered_model(tmp_path, toy):
     # the toy model declares no [model] options, so aero_centre is an unknown key for it
     path = tmp_path / "toy.toml"
     path.write_text(CASE.replace('name = "TOY"', 'name = "TOY"\naero_centre = [0.0, 0.25, 0.0]'))
-    with pytest.raises(ValueError, match=r"toy.toml: \[model\] TOY: aero_centre = .*unknown option of the TOY model \(its options: none\)"):
+    with pytest.raises(ValueError,
+                       match=r"toy.toml: \[model\] TOY: aero_centre = .*unknown option of the TOY model "
+                             r"\(its options: none\)"):
         load_case(path)
 
 

@@ -592,7 +592,8 @@ def _rheological_bank(ctx: ModelContext):
     unknown = sorted(set(table) - set(keys))
     if unknown or "alpha" not in table:
         bad = unknown[0] if unknown else "alpha"
-        raise ValueError(f"{ctx.where}: [model.transfer] {bad}: " + ("unknown key" if unknown else "required key missing")
+        problem = "unknown key" if unknown else "required key missing"
+        raise ValueError(f"{ctx.where}: [model.transfer] {bad}: {problem}"
                          + f" (valid: {', '.join(keys)}; arrays (n_alpha, 3, 3[, n]) of physical parameters)")
     kw = {k: np.asarray(v, dtype=float) for k, v in table.items() if k != "alpha"}
     try:
@@ -615,7 +616,9 @@ def _lf_model(ctx: ModelContext):
 
 def _cut(ctx):
     f_cut = ctx.options.get("f_cut")
-    return dict(f_cut=None if f_cut is None else float(f_cut), vstar=None if f_cut is not None else float(ctx.options["vstar"]))
+    if f_cut is not None:
+        return dict(f_cut=float(f_cut), vstar=None)
+    return dict(f_cut=None, vstar=float(ctx.options["vstar"]))
 
 
 def _bs(ctx: ModelContext):
@@ -695,12 +698,15 @@ register("DIANA", _diana, summary="nonlinear polynomial in psi, psi-dot* with th
                     "beta_jk of D10 eq. 5, rows D, L, M; columns 1..7 (powers of dpsi in rad, psi-dot* = psi-dot B/U)"),
              Option("psi_threshold", "rad", (), math.inf, None, "absolute angle of attack beyond which the "
                     "element switches on (inf: never)", allow_inf=True),
-             Option("element_damping", "-", (3,), np.zeros(3), None, "c_j of the rheological element (> 0 pumps energy)"),
+             Option("element_damping", "-", (3,), np.zeros(3), None,
+                    "c_j of the rheological element (> 0 pumps energy)"),
              Option("sharpness", "-", (), 10.0, (1e-6, None), "s of the smooth gates (smooth mode)"),
              Option("mode", "-", (), "sharp", None, "sharp: discrete latch; smooth: sigmoid gates (differentiable)",
                     kind="str", choices=("sharp", "smooth")),
-             Option("alpha0", "rad", (), None, (-30 * _DEG, 30 * _DEG), "mean incidence of the model (default: [deck] alpha0_deg)"),
-             Option("psi_ref", "rad", (), None, (-30 * _DEG, 30 * _DEG), "expansion angle of the polynomial (default: alpha0)"),
+             Option("alpha0", "rad", (), None, (-30 * _DEG, 30 * _DEG),
+                    "mean incidence of the model (default: [deck] alpha0_deg)"),
+             Option("psi_ref", "rad", (), None, (-30 * _DEG, 30 * _DEG),
+                    "expansion angle of the polynomial (default: alpha0)"),
              Option("b_star", "m", (), None, (0.0, None), "length b* of D10 eq. 4 (default: B/2)"),
              Option("psi_width", "rad", (), _DEG, (1e-9, None), "gate width of psi (smooth mode)"),
              Option("rate_width", "-", (), 0.01, (1e-9, None), "gate width of psi-dot* (smooth mode)"),

@@ -165,7 +165,6 @@ from .._tables import read_csv_columns
 from ..forces.registry import FLAT_PLATE_K as LU_FLAT_PLATE_K
 from .case import LU_DEFAULT_LAGS, Case, SimulationSpec, WindSpec
 from .load import case_model_names, embedded_case_path, list_cases, load_case, parse_overrides
-from .save import save_case, write_toml
 from .models import force_model, per_speed
 from .results import (
     RESULT_QUANTITIES,
@@ -176,6 +175,7 @@ from .results import (
     status_fields,
     write_result_csv,
 )
+from .save import save_case, write_toml
 from .schema import FD_KINDS, STATIC_KINDS, STRUCTURE_KINDS, TOP_LEVEL, WIND_KINDS
 from .tables import (
     read_flutter_derivatives_csv,

@@ -62,6 +62,9 @@ else:  # pragma: no cover
 __all__ = ["load_case", "list_cases", "embedded_case_path", "case_model_names", "parse_overrides"]
 
 
+AERO_SECTIONS = ("static", "flutter_derivatives", "admittance", "self_excited", "skew")
+
+
 def case_model_names() -> tuple[str, ...]:
     """Names valid as a case file's ``[model] name``: every catalogue model (per-speed models are built at
     the run's mean speed)."""
@@ -203,10 +206,10 @@ def _load_file(path: pathlib.Path, overrides=None) -> Case:
     if not isinstance(aero, dict):
         raise ValueError(f"{file}: [aero] = {fmt(aero)}: expected a table")
     for key in aero:
-        if key not in ("static", "flutter_derivatives", "admittance", "self_excited", "skew"):
+        if key not in AERO_SECTIONS:
             raise ValueError(f"{file}: [aero.{key}]: unknown section; valid: [aero.static], "
                              "[aero.flutter_derivatives], [aero.admittance], [aero.self_excited], [aero.skew]"
-                             + did_you_mean(key, ("static", "flutter_derivatives", "admittance", "self_excited", "skew")))
+                             + did_you_mean(key, AERO_SECTIONS))
     if "static" not in aero and "flutter_derivatives" not in aero and "skew" not in aero:
         raise ValueError(f"{file}: [aero.static]: required section is missing (only a case with "
                          "[aero.flutter_derivatives], analysed by p-k, may omit it)")
@@ -291,8 +294,9 @@ def _check_model_data(file, spec, options, fd, skew, data):
             raise ValueError(f"{file}: [model] name = {name!r}: the {sp.name} model needs flutter derivatives: add "
                              "an [aero.flutter_derivatives] section")
         if "rational" in sp.needs and fd is None and opts.get("rfa") is None:
-            raise ValueError(f"{file}: [model] name = {name!r}: the {sp.name} model needs a rational approximation of flutter "
-                             "derivatives: add an [aero.flutter_derivatives] section (its Roger RFA is fitted to them) or give "
+            raise ValueError(f"{file}: [model] name = {name!r}: the {sp.name} model needs a rational approximation of "
+                             "flutter derivatives: add an [aero.flutter_derivatives] section (its Roger RFA is fitted "
+                             "to them) or give "
                              "the RFA explicitly in [model.rfa] (d = poles, A = matrices)")
         if "skew_coefficients" in sp.needs and skew is None:
             raise ValueError(f"{file}: [model] name = {name!r}: the {sp.name} model needs skew-wind coefficient "
