@@ -114,6 +114,8 @@ def exported_call(tag: str, fn, args, options=(), compiler_options=None):
 
     directory = _directory()
     key = _key(tag, static, treedef, leaves, options)
+    if directory is not None and key in _NOT_EXPORTABLE:
+        directory = None
     if directory is None:  # no cache: one jitted program per key and process (a second call reuses it)
         program = _IN_PROCESS.get(("jit", key, repr(compiler_options)))
         if program is None:
@@ -129,7 +131,11 @@ def exported_call(tag: str, fn, args, options=(), compiler_options=None):
             exported = None
     if exported is None:
         shapes = [jax.ShapeDtypeStruct(leaf.shape, leaf.dtype) for leaf in leaves]
-        exported = jax.export.export(jax.jit(kept_program))(*shapes)
+        try:
+            exported = jax.export.export(jax.jit(kept_program))(*shapes)
+        except NotImplementedError:  # a program with host callbacks (e.g. a Newton solve's error check
+            _NOT_EXPORTABLE.add(key)  # inside a tangent system) cannot be serialised: jit it in process
+            return exported_call(tag, fn, args, options=options, compiler_options=compiler_options)
         _write(path, exported)
     _IN_PROCESS[("exported", str(path))] = exported
     call = _IN_PROCESS.get(("call", str(path), repr(compiler_options)))
@@ -140,6 +146,10 @@ def exported_call(tag: str, fn, args, options=(), compiler_options=None):
         call = _IN_PROCESS[("call", str(path), repr(compiler_options))] = jax.jit(
             call_exported, compiler_options=compiler_options)
     return call(*leaves)
+
+
+#: Keys of programs that jax.export cannot serialise (host callbacks); they run jitted, not kept.
+_NOT_EXPORTABLE: set = set()
 
 
 def flutter_solve(n_sweep: int):

@@ -7,7 +7,8 @@ Flutter speed of a case (default: the embedded IABSE 1.1a flat plate).  Methods:
 * ``state-space``: eigen analysis of a force model of the case (``--model``, default the case's; any
   registered name, per-speed models are not allowed): a linear model
   (:class:`jaxaero.forces.base.AbstractLinearForceModel`, e.g. LU with its RFA lag states) through its
-  realisation, a nonlinear quasi-steady one linearised about the still deck;
+  realisation, a nonlinear one through its tangent at the static equilibrium of each speed (sections) or
+  about the undeflected deck (span models);
 * ``rfa``: state space with a rational (Roger) approximation — available for flat-plate cases
   (R.T. Jones' two-lag approximation of Theodorsen);
 * ``mbm`` / ``cmbm``: mode-by-mode / complex mode-by-mode (K17 §2.4) on the flutter derivatives;
@@ -84,11 +85,21 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
+#: What the ``"model"`` of the JSON output says for the methods that run no catalogue force model.
+METHOD_AERODYNAMICS = {"pk": "flutter derivatives (p-k)", "mbm": "MBM (p-k mode by mode)",
+                       "cmbm": "CMBM (complex mode by mode)", "rfa": "R.T. Jones RFA (state space)",
+                       "selberg": "Selberg's formula"}
+
+
 def model_system(structure, model):
     """The flutter system of ``structure`` with the force ``model``: a linear model's own state-space
-    realisation (lag states included) when it has one, else the quasi-steady linearisation."""
+    realisation (lag states included) when it has one; a nonlinear model through its tangent at the static
+    equilibrium of every speed on a section (:class:`jaxaero.flutter.TangentSystem`), or about the
+    undeflected deck on a span model (:class:`jaxaero.flutter.QuasiSteadySystem`)."""
     if isinstance(model, AbstractLinearForceModel):
         return fl.LinearModelSystem(structure, model)
+    if structure.n_nodes == 1:
+        return fl.TangentSystem(structure, model)
     return fl.QuasiSteadySystem(structure, model)
 
 
@@ -185,8 +196,10 @@ def run(args) -> int:
         print(f"jaxaero flutter: {e}", file=sys.stderr)
         return 2
     method = args.method or ("pk" if case.flutter_derivatives is not None else "state-space")
-    out = {"case": case.name, "method": method, "U_max": args.u_max, "sensitivities": None,
-           "mode_names": list(case.modes)}
+    model_name = (args.model or case.model_name).upper() if method == "state-space" else None
+    out = {"case": case.name, "method": method,
+           "model": model_name if model_name is not None else METHOD_AERODYNAMICS.get(method, method),
+           "U_max": args.u_max, "sensitivities": None, "mode_names": list(case.modes)}
     try:
         if args.model is not None and method != "state-space":
             raise ValueError(f"--model {args.model}: only used by --method state-space (got --method {method})")
@@ -244,7 +257,9 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(clean, indent=2))
     else:
-        print(f"case {case.name}: method {method}")
+        print(f"case {case.name}: method {method}, model {out['model']}"
+              + (" (tangent at the static equilibrium of each speed)" if isinstance(system, fl.TangentSystem)
+                 else " (tangent about the undeflected deck)" if isinstance(system, fl.QuasiSteadySystem) else ""))
         if clean["U_cr"] is None:
             print(f"  status: {out['status']}  (searched up to U_max = {args.u_max:g} m/s)")
         else:

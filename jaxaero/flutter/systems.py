@@ -81,6 +81,7 @@ __all__ = [
     "RationalSystem",
     "Seeding",
     "ShiftedFlutterDerivatives",
+    "TangentSystem",
     "modal_matrix",
     "shift_structure",
     "strip_tensor",
@@ -440,6 +441,49 @@ class QuasiSteadySystem(AbstractSectionStateSpaceSystem):
         """Modal (K̄_a, C̄_a) at U."""
         Ka, Ca, _, _, _ = self.modal_realisation(U)
         return Ka, Ca
+
+
+class TangentSystem(AbstractSectionStateSpaceSystem):
+    """Structure + any force model through its tangent at the static equilibrium of each mean speed U: the
+    still deck's equilibrium q_s(U) (:func:`jaxaero.forces.hysteresis.static_equilibrium`, Newton with
+    implicit derivatives), then the section realisation of the model linearised there — the model's own
+    ``linearised(U, q0)`` when it has one (e.g. :class:`~jaxaero.forces.hysteresis.DianaHysteresis`: added
+    mass and the ψ̇* terms included, the threshold element off), else the memoryless tangent of
+    :func:`jaxaero.forces.base.linearise` about the equilibrium rotation (QS, CQS, skew models).  For a
+    linear model this is :class:`LinearModelSystem`; for QS it differs from :class:`QuasiSteadySystem` (the
+    tangent about the undeflected deck) by the static rotation θ_s(U) at which C′ is read.  Sections only
+    (one node: the equilibrium rotation is one angle)."""
+
+    structure: AbstractStructure
+    model: AbstractForceModel
+
+    def __check_init__(self):
+        if self.structure.n_nodes != 1:
+            raise ValueError(f"TangentSystem.structure: {self.structure.n_nodes} nodes; the tangent at the static "
+                             "equilibrium is implemented for one-node (section) structures")
+
+    @property
+    def n_lags(self):
+        return 0
+
+    def chord(self):
+        return self.model.B
+
+    def equilibrium(self, U):
+        """The section displacements q_s (3,) (m, m, rad) of the static equilibrium at U (m/s)."""
+        from ..forces.hysteresis import static_equilibrium
+
+        eq = static_equilibrium(self.structure, self.model, U, throw=False)
+        return self.structure.node_displacements(eq.eta)[0]
+
+    def section_state_space(self, U):
+        U = jnp.asarray(U, dtype=float)
+        q_s = self.equilibrium(U)
+        if hasattr(self.model, "linearised"):
+            ss = self.model.linearised(U, q_s).state_space()
+            return SectionStateSpace(ss.static, ss.stiffness, ss.damping, ss.mass)
+        lin = linearise(self.model, U, alpha_offset=q_s[2])
+        return SectionStateSpace(lin.static, lin.stiffness, lin.damping)
 
 
 class RationalSystem(AbstractSectionStateSpaceSystem):

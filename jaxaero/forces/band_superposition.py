@@ -355,7 +355,8 @@ class RheologicalSelfExcited(AbstractForceModel):
         c, cs, css, _ = self._inputs(kin, wind)
         Fh = jnp.sum(self.transfer.output(state, c, cs, css, self._alpha(wind)), axis=-1)
         norm = 0.5 * self.rho * wind.U**2 * self.B
-        return Fh * norm[..., None] * jnp.array([1.0, 1.0, self.B], dtype=Fh.dtype)
+        scale = jnp.array([1.0, 1.0, self.B], dtype=Fh.dtype).reshape((1,) * (Fh.ndim - 1) + (3,))
+        return Fh * norm[..., None] * scale
 
     def flutter_derivatives(self, K: ArrayLike, alpha=None) -> Array:
         """Scanlan-up FDs ``K.shape + (3, 6)`` of the model at fixed α (default ``alpha_static``):

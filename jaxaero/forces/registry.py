@@ -398,7 +398,7 @@ def validate_options(name: str, table: Mapping | None, where: str = "model", *, 
             raise ValueError(f"{where}: [model] {spec.name}: {key} = {table[key]!r}: unknown option of the "
                              f"{spec.name} model (its options: {listing})" + _did_you_mean(key, valid))
     for o in spec.options:
-        if o.name in table:
+        if table.get(o.name) is not None:  # None: not given (a default of a table validated before)
             v = o.validate(table[o.name], spec.name, where)
             if o.kind == "model":
                 member = v.get("name")

@@ -298,6 +298,8 @@ def _check_model_data(file, spec, options, fd, skew, data):
                              "flutter derivatives: add an [aero.flutter_derivatives] section (its Roger RFA is fitted "
                              "to them) or give "
                              "the RFA explicitly in [model.rfa] (d = poles, A = matrices)")
+        if opts.get("rfa") is not None:  # an explicit RFA: checked now, naming the file
+            registry._rfa_from_table(opts["rfa"], file)
         if "skew_coefficients" in sp.needs and skew is None:
             raise ValueError(f"{file}: [model] name = {name!r}: the {sp.name} model needs skew-wind coefficient "
                              "surfaces: add an [aero.skew] section")
