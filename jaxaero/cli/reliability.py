@@ -48,6 +48,7 @@ import re
 
 import tomllib
 
+from ..forces import registry
 from ._common import (
     CLIError,
     add_set_argument,
@@ -65,6 +66,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("case", nargs="?", default="iabse-1.1a", help="case name or TOML file (default iabse-1.1a)")
     add_set_argument(p)
+    p.add_argument("--model", default=None,
+                   help="force model of the flutter limit state, a catalogue name (state space; default: the case's "
+                        "flutter derivatives by p-k, else the case's model)")
     p.add_argument("--wind", default=None, help="wind-speed distribution DIST:P1,P2 (m/s), e.g. gumbel:45,5")
     p.add_argument("--wind-return", type=float, default=None, help="T-year return value of the 10-min mean (m/s)")
     p.add_argument("--return-period", type=float, default=50.0, help="T of --wind-return, years (default 50)")
@@ -225,13 +229,24 @@ def run(args) -> int:
         raise CLIError("--plot: the U_cr distribution needs Monte Carlo samples (--samples > 0)")
     check_plot_path("--plot", args.plot)
     case = load_case_with_overrides(args)
-    if case.flutter_derivatives is None:
-        raise CLIError(f"case {case.name!r} has no flutter derivatives")
-    system = fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)
+    if args.model is None and case.flutter_derivatives is not None:
+        system, model_name = fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho), None
+    else:
+        from .flutter import model_system
+
+        model_name = (args.model or case.model_name).upper()
+        try:
+            if registry.get(model_name).per_speed:
+                raise ValueError(f"--model {model_name}: built for one mean speed; a flutter limit state needs a "
+                                 "model valid at every speed (e.g. LQS, LU, DIANA)")
+            system = model_system(case.structure, case.force_model(model_name))
+        except ValueError as e:
+            raise CLIError(str(e)) from None
     rv, targets = _inputs(args, case)
     ls = rl.FlutterLimitState(system, rv, targets, "U_wind", U_max=args.u_max, n_sweep=args.n_sweep)
     f = rl.form(ls)
-    out = {"case": case.name, "variables": rv.describe(), "targets": targets,
+    out = {"case": case.name, "model": model_name or "flutter derivatives (p-k)", "variables": rv.describe(),
+           "targets": targets,
            "form": {"beta": f.beta, "pf": f.pf, "converged": f.converged, "iterations": f.n_iter,
                     "design_point": f.x_star, "importance": dict(zip(rv.names, map(float, f.importance)))}}
     if not args.no_sorm:
