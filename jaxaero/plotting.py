@@ -106,7 +106,7 @@ _END_TEXT = {
 
 
 def plot_flutter_diagram(U, frequency_hz=None, damping_ratio=None, U_cr=None, *, f_cr=None, U_divergence=None,
-                         labels=None, tracked=None, flutter_branch=None, title=None):
+                         labels=None, tracked=None, flutter_branch=None, flutter_mode=None, title=None):
     """V–f and V–ζ diagrams of a velocity sweep.
 
     Either ``tracked`` (a :class:`jaxaero.flutter.tracking.TrackedBranches`, branches already cut where
@@ -118,7 +118,9 @@ def plot_flutter_diagram(U, frequency_hz=None, damping_ratio=None, U_cr=None, *,
     ``labels`` (n_branches,) mode names (default ``branch j``); ``U_cr`` (m/s) and ``f_cr`` (Hz) are
     drawn and annotated with their values when finite (a dashed red line; the flutter point marked on
     both panels); ``U_divergence`` (m/s) a dotted line labelled "static divergence"; ``flutter_branch``
-    the index of the branch that goes unstable (drawn thicker)."""
+    the index of the branch that goes unstable (drawn thicker; an index into the plotted branches);
+    ``flutter_mode`` the name of the flutter mode (the still-air mode its branch continues from), shown
+    in the U_cr legend entry and annotation."""
     from .flutter.tracking import track_branches  # core, numpy-only
 
     if tracked is None:
@@ -158,12 +160,14 @@ def plot_flutter_diagram(U, frequency_hz=None, damping_ratio=None, U_cr=None, *,
     if U_cr is not None and np.isfinite(U_cr):
         for a in ax:
             a.axvline(U_cr, color="r", ls="--", lw=0.9)
-        lab = f"flutter U_cr = {U_cr:.2f} m/s"
+        lab = f"flutter U_cr = {U_cr:.2f} m/s" if not flutter_mode else (
+            f"flutter ({flutter_mode} branch) U_cr = {U_cr:.2f} m/s")
         if f_cr is not None and np.isfinite(f_cr):
             lab += f", f_cr = {f_cr:.4f} Hz"
             ax[0].plot([U_cr], [f_cr], "o", color="r", ms=6, zorder=5)
-            ax[0].annotate(f"U_cr = {U_cr:.2f} m/s\nf_cr = {f_cr:.4f} Hz", (U_cr, f_cr), textcoords="offset points",
-                           xytext=(10, -38), fontsize=9, color="r",
+            head = f"flutter mode: {flutter_mode}\n" if flutter_mode else ""
+            ax[0].annotate(f"{head}U_cr = {U_cr:.2f} m/s\nf_cr = {f_cr:.4f} Hz", (U_cr, f_cr),
+                           textcoords="offset points", xytext=(10, -38), fontsize=9, color="r",
                            bbox={"boxstyle": "round", "fc": "white", "ec": "r", "alpha": 0.85})
         ax[1].plot([U_cr], [0.0], "o", color="r", ms=6, zorder=5)
         ax[1].plot([], [], color="r", ls="--", label=lab)

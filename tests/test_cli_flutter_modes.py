@@ -69,7 +69,14 @@ def test_in_wind_modes_in_case_order_by_name(tmp_path, capsys):
     eta = np.array([complex(a, b) for a, b in pk["mode"]])
     share = np.array([I, M]) * np.abs(eta) ** 2
     np.testing.assert_allclose(list(pk["mode_participation"].values()), share / share.sum(), rtol=1e-10)
-    assert pk["flutter_mode_name"] == ["TS1", "VS1"][int(np.argmax(share))]
+    # the energy-dominant coordinate at U_cr is kept under its own key; the flutter mode is named by its
+    # branch of origin (issue #31): the branch that crosses zero starts as the torsional still-air mode
+    # (0.278 Hz falling to f_cr ~ 0.194 Hz), which this case calls TS1, although heave carries most of
+    # the kinetic energy at U_cr (the test asserted the energy-dominant name before)
+    assert pk["energy_dominant_mode"] == ["TS1", "VS1"][int(np.argmax(share))] == "VS1"
+    assert pk["flutter_mode_name"] == "TS1"
+    assert 0.15 < pk["f_cr"] < FT  # the torsional frequency falls towards the heave one
+    assert pk["mode_by_name"] == dict(zip(["TS1", "VS1"], pk["mode"]))
 
     system = fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)
     rows = pk["in_wind_modes"]

@@ -21,8 +21,12 @@ the V–f and V–ζ diagrams.  ``--speeds U1 U2 …`` adds the in-wind modes at
 (:func:`jaxaero.flutter.in_wind_modes`: frequency, damping ratio and modal shape of every mode, p-k for
 ``pk``, eigenvalues of A(U) for ``state-space``/``rfa``), in the case's mode order and by its mode names
 (``[structure] mode_names``); the JSON also names the case modes (``mode_names``) and says which of them
-make up the flutter mode (``mode_participation``: kinetic-energy shares, ``flutter_mode_name``: the
-largest; ``branch`` is the sweep's branch index, ordered by still-air frequency).
+make up the flutter mode: ``flutter_mode_name`` is the mode the flutter branch starts from in still air
+(its branch of origin: IABSE 1.1a flutters on the torsional branch, 0.278 Hz falling to 0.194 Hz, so
+"theta"), ``mode_participation`` the kinetic-energy shares of the flutter eigenvector at U_cr,
+``energy_dominant_mode`` the largest of them, ``mode_by_name`` the mode vector by mode name; ``branch``
+is the index of the seeding sweep's branch whose seed converged to U_cr, ordered by still-air frequency,
+which can be a neighbouring branch that reached the same root).
 
 Exit code (the policy of every command, ``jaxaero --help``): 0 for an answer — U_cr found
 (``successful``), no flutter up to ``--u-max`` (``no_instability``), static divergence first
@@ -48,9 +52,9 @@ from ..aero.derivatives import FlatPlateDerivatives
 from ..aero.rational import flat_plate_jones
 from ..aero.static import LinearStaticCoefficients
 from ..conventions import reduced_frequency
-from ..flutter.inwind import participation
+from ..flutter.inwind import _assign, participation
 from ..flutter.roots import unresolved_warning
-from ..flutter.tracking import tracked_sweep
+from ..flutter.tracking import branch_modes, branch_origin, tracked_sweep
 from ..forces import registry
 from ..forces.base import AbstractLinearForceModel
 from ..io import load_case
@@ -146,10 +150,26 @@ def _diagram(system, u_max, n_sweep, path, out, case_name=""):
     sw = fl.pk_sweep(system, Us) if isinstance(system, fl.DerivativeSystem) else fl.eigen_sweep(system, Us)
     B = getattr(system, "B", None) or getattr(getattr(system, "model", None), "B", None)  # chord, for mode names
     tracked = tracked_sweep(sw, system.structure, None if B is None else float(B))
+    b = None
+    if out.get("flutter_mode_name") in out.get("mode_names", ()):  # the flutter branch (its mode of origin)
+        origin = out["mode_names"].index(out["flutter_mode_name"])
+        sel = np.flatnonzero(np.asarray(sw.eigenvalues)[0].imag > 0)
+        hits = np.flatnonzero(branch_modes(sw, system.structure)[sel] == origin)
+        b = int(hits[0]) if hits.size else None
     fig = plot_flutter_diagram(None, tracked=tracked, U_cr=out.get("U_cr"), f_cr=out.get("f_cr"),
-                               U_divergence=out.get("U_divergence"), flutter_branch=out.get("branch"),
+                               U_divergence=out.get("U_divergence"), flutter_branch=b,
+                               flutter_mode=out.get("flutter_mode_name"),
                                title=f"{case_name}: V–f / V–ζ ({out.get('method')})")
     save_figure(fig, path)
+
+
+def _still_air_hz(structure) -> np.ndarray:
+    """Still-air frequency (Hz) of each structural mode, in the structure's mode order."""
+    lam, V = fl.sweeps.still_air_modes(structure)
+    n = structure.n_modes
+    f = np.empty(n)
+    f[_assign(participation(structure, np.asarray(V)[:n].T))] = np.abs(np.asarray(lam).imag) / (2 * np.pi)
+    return f
 
 
 def _status(item) -> dict:
@@ -226,7 +246,13 @@ def run(args) -> int:
                 if np.all(np.isfinite(mode)):  # which of the case's modes the flutter mode is made of
                     share = participation(case.structure, mode)
                     out["mode_participation"] = {nm: float(x) for nm, x in zip(case.modes, share)}
-                    out["flutter_mode_name"] = case.modes[int(np.argmax(share))]
+                    out["mode_by_name"] = {nm: [float(v.real), float(v.imag)] for nm, v in zip(case.modes, mode)}
+                    # the flutter mode is named by its branch of origin (the still-air mode it continues
+                    # from); the energy-dominant modal coordinate at U_cr is extra information
+                    origin = branch_origin(system, float(r.U_cr), float(r.omega_cr))
+                    out["flutter_mode_name"] = case.modes[origin]
+                    out["flutter_mode_origin_hz"] = float(_still_air_hz(case.structure)[origin])
+                    out["energy_dominant_mode"] = case.modes[int(np.argmax(share))]
                 if args.sensitivities:
                     out["sensitivities"], out["sensitivities_status"] = _finite_sensitivities(
                         r, system, args.u_max, args.n_sweep)
@@ -255,9 +281,17 @@ def run(args) -> int:
             print("  " + unresolved_warning(out["unresolved_crossings_below"]).lstrip("; "))
         if clean.get("U_divergence") is not None:
             print(f"  static divergence at U = {out['U_divergence']:.4f} m/s")
+        if clean.get("flutter_mode_name"):
+            f0 = clean.get("flutter_mode_origin_hz")
+            print(f"  flutter mode: {out['flutter_mode_name']} (the branch that starts as still-air mode "
+                  f"{out['flutter_mode_name']}{', %.3f Hz' % f0 if f0 else ''})")
+            print("  kinetic-energy shares at U_cr: "
+                  + ", ".join(f"{k} {v:.3f}" for k, v in out["mode_participation"].items())
+                  + f"  (largest: {out['energy_dominant_mode']})")
         if clean.get("mode"):
-            print("  flutter mode (modal coordinates): "
-                  + ", ".join(f"{a:+.4f}{b:+.4f}i" for a, b in clean["mode"]))
+            names = clean.get("mode_by_name") or {f"q{i}": ab for i, ab in enumerate(clean["mode"])}
+            print("  flutter mode vector (modal coordinates, unit norm): "
+                  + ", ".join(f"{k} {a:+.4f}{b:+.4f}i" for k, (a, b) in names.items()))
         if out["sensitivities"]:
             print("  sensitivities dU_cr/dp:")
             for k, v in out["sensitivities"].items():

@@ -34,7 +34,7 @@ import numpy as np
 from .inwind import _assign, participation
 from .sweeps import still_air_modes
 
-__all__ = ["TrackedBranches", "track_branches", "mode_names", "branch_modes", "tracked_sweep"]
+__all__ = ["TrackedBranches", "track_branches", "mode_names", "branch_modes", "branch_origin", "tracked_sweep"]
 
 _DOF_NAMES = ("sway (y)", "heave (z)", "torsion (θ)")
 
@@ -178,6 +178,35 @@ def branch_modes(sweep, structure=None) -> np.ndarray:
     if sweep.K_outside is not None:  # p-k: one branch per structural mode
         return _assign(P)
     return np.argmax(P, axis=1)
+
+
+def branch_origin(system, U_cr, omega_cr, n_speeds: int = 40) -> int:
+    """Index (in the structure's mode order) of the still-air mode whose branch goes unstable at the
+    flutter point (``U_cr`` m/s, ``omega_cr`` rad/s): the name an engineer gives the flutter mode ("the
+    torsional branch goes unstable"), whatever the kinetic-energy shares of the flutter eigenvector are.
+
+    A sweep of ``n_speeds`` speeds from U_cr/n_speeds to U_cr (p-k for a flutter-derivative system,
+    eigenvalues of A(U) otherwise), cut by :func:`tracked_sweep` where a branch stops being a continuous
+    oscillatory mode (a heavily damped p-k branch that wanders and locks onto the flutter branch is cut
+    there); of the branches alive at U_cr the one nearest λ = iω_cr is the flutter branch, and
+    :func:`branch_modes` says which structural mode it starts from.  Host-side (no differentiation)."""
+    from .sweeps import eigen_sweep, pk_sweep
+    from .systems import DerivativeSystem
+
+    U_cr, omega_cr = float(U_cr), float(omega_cr)
+    if not (np.isfinite(U_cr) and np.isfinite(omega_cr) and U_cr > 0):
+        raise ValueError(f"branch_origin: needs a finite flutter point, got U_cr = {U_cr!r}, ω_cr = {omega_cr!r}")
+    Us = np.linspace(U_cr / n_speeds, U_cr, n_speeds)
+    sw = pk_sweep(system, Us) if isinstance(system, DerivativeSystem) else eigen_sweep(system, Us)
+    tracked = tracked_sweep(sw, None)
+    lam = tracked.eigenvalues[-1]
+    alive = np.isfinite(lam)
+    if not np.any(alive):  # every branch cut: fall back on the raw sweep
+        lam, alive = np.asarray(sw.eigenvalues)[-1][np.asarray(sw.eigenvalues)[0].imag > 0], None
+    dist = np.where(np.isfinite(lam), np.abs(lam - 1j * omega_cr), np.inf)
+    j = int(np.argmin(dist))
+    sel = np.flatnonzero(np.asarray(sw.eigenvalues)[0].imag > 0)
+    return int(branch_modes(sw, system.structure)[sel][j])
 
 
 def tracked_sweep(sweep, structure=None, B: float | None = None, **kwargs) -> TrackedBranches:

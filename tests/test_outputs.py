@@ -1,0 +1,81 @@
+"""Outputs an engineer reads without asking (issue #31): the flutter mode named by its branch of origin,
+readable statuses and results, CLI usage and suggestions, units and labels, docs that render.
+
+Where the expected values come from:
+
+* the flutter mode's name: an independent p-k sweep (``pk_sweep``) of the same system — the branch whose
+  damping ratio changes sign is followed back to the lowest speed, where its frequency is a still-air
+  frequency of the case (IABSE 1.1a: the torsional 0.278 Hz, not the heave 0.100 Hz);
+* printed names and units: the definitions (the RESULTS item names, the SI units of each quantity);
+* CSV integer columns: an integer written by ``str(int)`` has no decimal point.
+"""
+
+import json
+
+import matplotlib
+import numpy as np
+
+from jaxaero import flutter as fl
+from jaxaero.cli import main
+from jaxaero.io import load_case
+
+matplotlib.use("Agg")
+
+
+def _run(capsys, argv, code=0):
+    assert main(argv) == code
+    return capsys.readouterr()
+
+
+# ---------------------------------------------------------------------------------------------------
+# 1. the flutter mode named by its branch of origin
+# ---------------------------------------------------------------------------------------------------
+
+
+def test_flutter_mode_named_by_branch_of_origin(capsys, tmp_path):
+    case = load_case("iabse-1.1a")
+    system = fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)
+    # independent: the p-k branch that goes unstable, followed back to its still-air frequency
+    sw = fl.pk_sweep(system, np.linspace(2.0, 80.0, 40))
+    zeta = np.asarray(sw.damping_ratio)
+    assert np.all(zeta[0] > 0)
+    k = int(np.argmax(np.any(zeta < 0, axis=1)))  # the first speed with a growing branch
+    assert 77.24 < float(np.asarray(sw.U)[k]) < 80.0  # U_cr = 77.24 m/s (README)
+    # of the branches negative there, the one continuous up to it (the heavily damped heave p-k root jumps
+    # at 76 m/s and locks onto the torsional one: no p-k root of its own left)
+    cand = np.flatnonzero(zeta[k] < 0)
+    j = int(cand[np.argmin(np.abs(zeta[k - 1, cand] - zeta[k - 2, cand]))])
+    f0 = float(np.asarray(sw.frequency_hz)[0, j])
+    f_nat = {name: float(f) for name, f in zip(case.modes, np.asarray(case.structure.natural_frequencies_hz()))}
+    origin = min(f_nat, key=lambda n: abs(f_nat[n] - f0))
+    assert origin == "theta" and abs(f0 / 0.278 - 1) < 0.02
+
+    plot = tmp_path / "vf.png"
+    out = json.loads(_run(capsys, ["flutter", "--json", "--plot", str(plot)]).out)
+    assert out["flutter_mode_name"] == origin
+    share = out["mode_participation"]
+    assert out["energy_dominant_mode"] == max(share, key=share.get) == "z"  # heave carries the energy at U_cr
+    assert abs(out["flutter_mode_origin_hz"] - 0.278) < 1e-3
+    assert set(out["mode_by_name"]) == {"z", "theta"}
+
+    text = _run(capsys, ["flutter"]).out
+    assert "flutter mode: theta" in text and "0.278 Hz" in text
+    assert "z +0.99" in text and "theta -0.04" in text  # the mode vector labelled by mode name
+    assert "kinetic-energy shares at U_cr: z 0.790, theta 0.210" in text
+
+
+def test_flutter_diagram_names_the_flutter_mode():
+    import matplotlib.pyplot as plt
+
+    from jaxaero.plotting import plot_flutter_diagram
+
+    U = np.linspace(1, 10, 5)
+    f = np.tile([0.1, 0.3], (5, 1))
+    z = np.stack([np.full(5, 0.01), np.linspace(0.02, -0.01, 5)], axis=1)
+    fig = plot_flutter_diagram(U, f, z, U_cr=7.0, f_cr=0.3, flutter_branch=1, flutter_mode="theta",
+                               labels=["z", "theta"])
+    texts = [t.get_text() for a in fig.axes for t in a.get_legend().get_texts()]
+    assert any("flutter (theta branch) U_cr = 7.00 m/s" in t for t in texts)
+    assert any("flutter mode: theta" in t.get_text() for t in fig.axes[0].texts)
+    assert [line.get_linewidth() for line in fig.axes[0].get_lines()[:2]] == [1.4, 2.2]
+    plt.close(fig)
