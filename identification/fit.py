@@ -22,6 +22,8 @@ import optax
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float, Int
 
+from jaxaero._repr import result_repr
+
 PyTree = Any
 
 
@@ -40,6 +42,8 @@ class MinimiseResult(eqx.Module):
     n_steps: Int[Array, ""]
     converged: Array
     history: Float[Array, " steps"]
+
+    __repr__ = result_repr(skip=("history",))
 
 
 def _first_order(loss, params, optimiser, steps, args):

@@ -50,6 +50,7 @@ import numpy as np
 import optax
 from jaxtyping import Array, Float
 
+from jaxaero._repr import result_repr
 from jaxaero._tables import read_csv_columns
 from jaxaero.aero.static import AbstractStaticCoefficients
 from jaxaero.forces.hysteresis import N_BETA, DianaHysteresis, element_gate, polynomial_basis
@@ -416,6 +417,9 @@ class LoopFitResult(eqx.Module):
     r2: Array
     model: DianaHysteresis
     components: tuple = eqx.field(static=True)
+
+    __repr__ = result_repr(units={"psi_threshold": "rad", "psi_threshold_sd": "rad"},
+                           skip=("covariance", "beta_closed_form", "model"))
 
 
 def _design(data: LoopSet, static, psi_ref):

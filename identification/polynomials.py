@@ -57,6 +57,7 @@ import numpy as np
 import optax
 from jaxtyping import Array, Float
 
+from jaxaero._repr import result_repr
 from jaxaero._validate import check_float64
 
 from .fit import minimise
@@ -575,6 +576,8 @@ class FitResult(eqx.Module):
     method: str = eqx.field(static=True)
     converged: object = True
     active_inequalities: tuple = eqx.field(static=True, default=())
+
+    __repr__ = result_repr(units={"r2": "(-)"}, skip=("residuals",))
 
     def __call__(self, *args):
         return self.polynomial(*args)

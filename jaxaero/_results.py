@@ -19,6 +19,8 @@ Entry points that can fail take ``throw=``: with ``throw=True`` a non-successful
 from __future__ import annotations
 
 import equinox as eqx
+import equinox._enum  # noqa: F401  (EnumerationItem, for the repr below)
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -42,6 +44,44 @@ class RESULTS(eqx.Enumeration):
         "already unstable at the lowest speed of the sweep (a mode with negative damping at U_min: a "
         "non-physical structure, e.g. negative damping, or U_min above the instability); no flutter speed"
     )
+
+
+# ``print(res.status)`` shows the status by name.  The items are equinox EnumerationItems (a class shared by
+# every eqx.Enumeration, and part of the pytree structure, so no subclass); its repr is extended here for
+# the items of RESULTS only (others keep equinox's).
+_EQX_REPR = eqx._enum.EnumerationItem.__repr__
+
+
+def _describe(item) -> str:
+    """``successful`` for a scalar item; ``successful ×3, diverged ×1`` for a batch; ``traced`` in a trace."""
+    v = item._value
+    if isinstance(v, jax.core.Tracer):
+        return "traced"
+    v = np.asarray(v)
+    names = {int(it._value): name for name, it in RESULTS._name_to_item.items()}
+    if v.ndim == 0:
+        return names.get(int(v), f"code {int(v)}")
+    codes, counts = np.unique(v, return_counts=True)
+    return f"shape {v.shape}: " + ", ".join(f"{names.get(int(c), f'code {int(c)}')} ×{n}"
+                                              for c, n in zip(codes, counts))
+
+
+def _repr(self):
+    if self._enumeration is not RESULTS:
+        return _EQX_REPR(self)
+    text = _describe(self)
+    v = self._value
+    if not isinstance(v, jax.core.Tracer) and np.ndim(v) == 0 and RESULTS[self]:
+        text += f" ({RESULTS[self]})"
+    return f"RESULTS.{text}" if np.ndim(v) == 0 and text != "traced" else f"RESULTS[{text}]"
+
+
+def _str(self):
+    return _describe(self) if self._enumeration is RESULTS else _EQX_REPR(self)
+
+
+eqx._enum.EnumerationItem.__repr__ = _repr
+eqx._enum.EnumerationItem.__str__ = _str
 
 
 def status_code(item) -> np.ndarray | int:

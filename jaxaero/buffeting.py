@@ -43,6 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Complex, Float
 
+from ._repr import result_repr
 from ._results import RESULTS, first_failure
 from ._validate import check_positive
 from .aero.admittance import TabulatedAdmittance, davenport_admittance_squared, sears
@@ -356,6 +357,9 @@ class BuffetingResponse(eqx.Module):
     U: Float[Array, ""]
     status: RESULTS
     growth_rate: Float[Array, ""]
+
+    __repr__ = result_repr(units={"f": "Hz", "node_std": "m, m, rad (y, z, θ)", "node_psd": "m²/Hz, m²/Hz, rad²/Hz",
+                                  "U": "m/s", "growth_rate": "1/s", "node_m2": "m²·Hz², rad²·Hz²"})
 
     def zero_upcrossing_rate(self) -> Float[Array, "nodes 3"]:
         """ν = sqrt(m₂/m₀) (Hz) per node and DOF."""

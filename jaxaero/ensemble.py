@@ -46,6 +46,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float, Int
 
+from ._repr import result_repr
 from ._results import RESULTS, maybe_throw, status_name
 from .forces.base import AbstractForceModel
 from .linear_step import EXACT_RTOL, AffineStepMap, affine_eligible, checked_map
@@ -501,6 +502,8 @@ class EnsembleResult(eqx.Module):
     stats: MemberStatistics
     f: np.ndarray
     wall_seconds: float = eqx.field(static=True)
+
+    __repr__ = result_repr(units={"U": "m/s", "f": "Hz", "wall_seconds": "s"})
 
     @property
     def ok(self) -> np.ndarray:

@@ -59,6 +59,7 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float, Int
 
+from ._repr import result_repr
 from ._results import RESULTS, maybe_throw
 from ._results import where as status_where
 from ._validate import is_traced
@@ -99,6 +100,9 @@ class SimulationResult(eqx.Module):
     final_state: object
     n_valid: Int[Array, ""]
 
+    __repr__ = result_repr(units={"t": "s", "q": "m, m, rad (y, z, θ)", "forces": "N/m, N/m, N·m/m (D, L, M)"},
+                           skip=("final_state",))
+
     @property
     def ok(self):
         """Bool array: the run finished with ``RESULTS.successful``."""
@@ -118,6 +122,9 @@ class ForcedMotionResult(eqx.Module):
     forces: Float[Array, "save 3"]
     final_state: object
     status: RESULTS
+
+    __repr__ = result_repr(units={"t": "s", "q": "m, m, rad (y, z, θ)", "qdot": "m/s, m/s, rad/s",
+                                  "forces": "N/m, N/m, N·m/m (D, L, M)"}, skip=("final_state",))
 
     @property
     def ok(self):

@@ -79,3 +79,56 @@ def test_flutter_diagram_names_the_flutter_mode():
     assert any("flutter mode: theta" in t.get_text() for t in fig.axes[0].texts)
     assert [line.get_linewidth() for line in fig.axes[0].get_lines()[:2]] == [1.4, 2.2]
     plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------------------
+# 2. statuses and result objects print their values, units and status names
+# ---------------------------------------------------------------------------------------------------
+
+
+def test_status_prints_its_name():
+    import jax
+    import jax.numpy as jnp
+
+    from jaxaero._results import RESULTS, where
+
+    assert str(RESULTS.successful) == "successful"
+    assert repr(RESULTS.successful) == "RESULTS.successful"
+    assert repr(RESULTS.diverged) == f"RESULTS.diverged ({RESULTS[RESULTS.diverged]})"
+    batch = where(jnp.array([True, False, True]), RESULTS.diverged, RESULTS.successful)
+    assert str(batch) == "shape (3,): successful ×1, diverged ×2"
+    seen = []
+    jax.jit(lambda s: seen.append(str(s)) or s)(RESULTS.successful)
+    assert seen == ["traced"]
+
+
+def test_result_reprs_show_values_units_and_status():
+    import jax.numpy as jnp
+
+    from jaxaero._results import RESULTS
+    from jaxaero.flutter.roots import FlutterResult
+    from jaxaero.reliability.estimators import MCResult
+    from jaxaero.simulate import SimulationResult
+
+    r = FlutterResult(U_cr=jnp.asarray(77.24), omega_cr=jnp.asarray(1.2163), mode=jnp.array([1.0 + 0j, -0.05j]),
+                      branch=jnp.asarray(1), U_divergence=jnp.asarray(90.47), status=RESULTS.successful,
+                      B=jnp.asarray(31.0), n_unresolved=jnp.asarray(0))
+    text = repr(r)
+    for piece in ("U_cr=77.24 m/s", "omega_cr=1.2163 rad/s", "U_divergence=90.47 m/s", "status=successful",
+                  "B=31 m", "f_cr=0.19358 Hz"):  # f = ω/2π = 1.2163/2π
+        assert piece in text
+    n = 1000
+    sim = SimulationResult(t=jnp.linspace(0, 9.99, n), eta=jnp.zeros((n, 2)), eta_dot=jnp.zeros((n, 2)),
+                           q=jnp.zeros((n, 1, 3)), forces=jnp.ones((n, 1, 3)), status=RESULTS.diverged,
+                           diverged_step=jnp.asarray(5), final_eta=jnp.zeros(2), final_eta_dot=jnp.zeros(2),
+                           final_state=None, n_valid=jnp.asarray(5))
+    text = repr(sim)
+    assert "t=array(1000,) 0…9.99 s" in text and "status=diverged" in text and "final_state" not in text
+    assert "q=array(1000, 1, 3) 0…0 m, m, rad (y, z, θ)" in text
+    assert len(text) < 600
+    mc = MCResult(pf=0.01, ci=(0.005, 0.02), pf_bounds=(0.01, 0.01), n=1000, n_fail=10, n_undetermined=0,
+                  status_counts={"successful": 1000}, g=np.ones(1000), capacity=np.full(1000, 80.0),
+                  demand=np.full(1000, 40.0), status=np.zeros(1000, int), outcome=np.zeros(1000, int),
+                  seconds=1.5, chunk=256)
+    text = repr(mc)
+    assert "capacity=array(1000,) 80…80 m/s" in text and "seconds=1.5 s" in text and "beta=2.32635 (-)" in text

@@ -30,6 +30,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._repr import result_repr
+
 __all__ = ["HostFlutterResult", "exported_call", "flutter_solve", "flutter_speed"]
 
 
@@ -189,6 +191,9 @@ class HostFlutterResult:
     B: np.ndarray
     status: object
     n_unresolved: np.ndarray
+
+    __repr__ = result_repr(units={"U_cr": "m/s", "omega_cr": "rad/s", "U_divergence": "m/s", "B": "m"},
+                           extra={"f_cr": "Hz", "K_cr": "(-)"})
 
     @property
     def f_cr(self):

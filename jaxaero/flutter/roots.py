@@ -45,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from .._repr import result_repr
 from .._results import RESULTS, first_failure, maybe_throw, status_message
 from .._roots import implicit_root, newton_root
 from .._validate import check_float64, concrete_or_none, fmt_value, traced_violations_as_nan
@@ -83,6 +84,9 @@ class FlutterResult(eqx.Module):
     status: RESULTS
     B: Array
     n_unresolved: Array
+
+    __repr__ = result_repr(units={"U_cr": "m/s", "omega_cr": "rad/s", "U_divergence": "m/s", "B": "m"},
+                           extra={"f_cr": "Hz", "K_cr": "(-)"})
 
     @property
     def f_cr(self):
@@ -127,6 +131,8 @@ class DivergenceResult(eqx.Module):
 
     U_divergence: Array
     status: RESULTS
+
+    __repr__ = result_repr(units={"U_divergence": "m/s"})
 
     def message(self) -> str:
         return status_message(self.status)

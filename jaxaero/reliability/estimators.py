@@ -47,6 +47,7 @@ from jax.scipy.special import ndtr
 from scipy import stats
 
 from .._batching import LAPACK_INLINE_WORK, PROBE, max_inline_batch
+from .._repr import result_repr
 from .._results import RESULTS
 from .limit_state import FAILURE, SAFE, UNDETERMINED
 
@@ -96,6 +97,9 @@ class MCResult(eqx.Module):
     outcome: np.ndarray
     seconds: float
     chunk: int
+
+    __repr__ = result_repr(units={"capacity": "m/s", "demand": "m/s", "seconds": "s"}, extra={"beta": "(-)"},
+                           skip=("outcome",))
 
     @property
     def beta(self) -> float:
@@ -199,6 +203,8 @@ class FORMResult(eqx.Module):
     converged: bool
     history: np.ndarray
 
+    __repr__ = result_repr(skip=("history",))
+
 
 @eqx.filter_jit
 def _value_and_grad(limit_state, u):
@@ -264,6 +270,8 @@ class SORMResult(eqx.Module):
     pf_tvedt: float
     beta_breitung: float
     beta_tvedt: float
+
+    __repr__ = result_repr()
 
 
 @eqx.filter_jit
@@ -331,6 +339,8 @@ class ISResult(eqx.Module):
     n: int
     n_undetermined: int
     seconds: float
+
+    __repr__ = result_repr(units={"seconds": "s"})
 
 
 def importance_sampling(limit_state, center, n: int, key=None, *, chunk: int | None = None,
