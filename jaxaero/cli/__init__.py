@@ -55,6 +55,7 @@ import pathlib
 import sys
 
 from ._common import EXIT_FAILED, EXIT_INPUT, EXIT_POLICY, CLIError, runtime_error_message
+from ._parser import Parser
 
 __all__ = ["main", "build_parser", "COMMANDS", "CLIError", "cache_directory", "runtime_error_message"]
 
@@ -83,7 +84,7 @@ def _requested_command(argv) -> str | None:
 
 def build_parser(commands=None) -> argparse.ArgumentParser:
     """The argument parser with the sub-parsers of ``commands`` (default: every command)."""
-    parser = argparse.ArgumentParser(prog="jaxaero", description="Bridge-deck aerodynamics in JAX.",
+    parser = Parser(prog="jaxaero", description="Bridge-deck aerodynamics in JAX.",
                                      epilog=EXIT_POLICY, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument(
         "--no-cache", action="store_true",

@@ -143,6 +143,25 @@ def _sensitivities(system, u_max, n_sweep):
     return out
 
 
+#: Units of dU_cr/dp by parameter field (m/s per unit of the parameter).
+SENSITIVITY_UNITS = {"frequency_hz": "(m/s)/Hz", "damping_ratio": "m/s (per unit ζ)",
+                     "modal_mass": "(m/s)/(unit of the modal mass)", "mass": "(m/s)/(unit of the mass entry)",
+                     "damping": "(m/s)/(unit of the damping entry)", "stiffness": "(m/s)/(unit of the stiffness entry)",
+                     "B": "(m/s)/m", "rho": "(m/s)/(kg/m³)", "slope": "(m/s)·rad"}
+
+
+def sensitivity_unit(key: str, structure=None) -> str:
+    """The unit of the sensitivity ``key`` (``structure.frequency_hz[1]`` → ``(m/s)/Hz``); for the modal
+    masses of a section model (one node: ``structure`` given) per kg/m (y, z modes) or kg·m²/m (θ modes)."""
+    field = key.split("[", 1)[0].split(" ", 1)[0].rsplit(".", 1)[-1]
+    if field == "modal_mass" and structure is not None and hasattr(structure, "mode_shapes"):
+        phi = np.asarray(structure.mode_shapes, dtype=float)
+        if phi.shape[0] == 1:
+            m = int(key.split("[", 1)[1].rstrip("]"))
+            return "(m/s)/(kg·m²/m)" if int(np.argmax(np.abs(phi[0, :, m]))) == 2 else "(m/s)/(kg/m)"
+    return SENSITIVITY_UNITS.get(field, "")
+
+
 def _diagram(system, u_max, n_sweep, path, out, case_name=""):
     """V–f / V–ζ diagram: branches named after the structural modes, tracked by continuity and cut where
     they stop being oscillatory (:func:`jaxaero.flutter.tracking.tracked_sweep`), U_cr, f_cr, U_d."""
@@ -256,6 +275,9 @@ def run(args) -> int:
                 if args.sensitivities:
                     out["sensitivities"], out["sensitivities_status"] = _finite_sensitivities(
                         r, system, args.u_max, args.n_sweep)
+                    if out["sensitivities"]:
+                        out["sensitivities_units"] = {k: sensitivity_unit(k, case.structure)
+                                                      for k in out["sensitivities"]}
         if args.speeds is not None:
             if system is None or method in ("mbm", "cmbm"):
                 raise ValueError("--speeds: in-wind modes need --method pk, state-space or rfa "
@@ -295,7 +317,8 @@ def run(args) -> int:
         if out["sensitivities"]:
             print("  sensitivities dU_cr/dp:")
             for k, v in out["sensitivities"].items():
-                print(f"    {k:32s} {v:+.6e}" if v is not None else f"    {k:32s} (non-finite)")
+                print(f"    {k:32s} {v:+.6e} {out['sensitivities_units'][k]}" if v is not None
+                      else f"    {k:32s} (non-finite)")
         elif "sensitivities_status" in out:
             print(f"  sensitivities: none (status {out['sensitivities_status']})")
         if args.plot and system is not None:

@@ -125,7 +125,8 @@ def _from_table(name, t, file):
     where = f"{file}: [reliability.random.{name}]" if name else f"{file}: [reliability] wind"
     t = dict(t)
     kind = str(t.pop("distribution", "")).lower()
-    units = str(t.pop("units", "m/s" if not name else ""))
+    target = t.get("target")
+    units = str(t.pop("units", "m/s" if not name else target_unit(str(target or ""))))
     target = t.pop("target", None)
     keys = {"normal": ("mean", "std"), "lognormal": ("mean", "std"), "gumbel": ("mean", "std"),
             "weibull": ("scale", "shape")}
@@ -140,6 +141,22 @@ def _from_table(name, t, file):
     return _marginal(kind, float(t[a]), float(t[b]), where, f"{kind}:{t[a]},{t[b]}", units), target
 
 
+#: The unit of each target field of a flutter system (a random input's unit when none is given).
+TARGET_UNITS = {"frequency_hz": "Hz", "damping_ratio": "-", "B": "m", "rho": "kg/m³", "mass": "kg/m",
+                "inertia": "kg·m²/m"}
+
+
+def target_unit(target: str) -> str:
+    """The unit of the system field a ``target`` path names (``structure.frequency_hz[1]`` → Hz), or
+    ``"as the target"`` where the field's unit depends on the case (modal masses, matrices)."""
+    field = re.split(r"[.\[]", target.strip())
+    names = [f for f in field if f and not f[0].isdigit() and not f.endswith("]")]
+    for name in reversed(names):
+        if name in TARGET_UNITS:
+            return TARGET_UNITS[name]
+    return "as the target"
+
+
 def _inputs(args, case):
     from .. import reliability as rl
 
@@ -151,7 +168,8 @@ def _inputs(args, case):
             m = re.match(r"^\s*([A-Za-z_]\w*)\s*=\s*([^@]+)@(.+)$", spec)
             if m is None:
                 raise CLIError(f"--random {spec!r}: expected NAME=DIST:P1,P2@TARGET")
-            variables[m.group(1)] = parse_distribution(m.group(2), f"--random {m.group(1)}")
+            variables[m.group(1)] = parse_distribution(m.group(2), f"--random {m.group(1)}",
+                                                       target_unit(m.group(3)))
             targets[m.group(1)] = m.group(3).strip()
     elif "random" in sec:
         for name, t in sec["random"].items():
@@ -256,7 +274,9 @@ def run(args) -> int:
 
     print(f"FORM   beta = {f.beta:.4f}  P_f = {f.pf:.4e}  ({'converged' if f.converged else 'NOT converged'}, "
           f"{f.n_iter} iterations)")
-    print("       design point: " + ", ".join(f"{k} = {v:.5g}" for k, v in f.x_star.items()))
+    unit = dict(zip(rv.names, (getattr(m, "units", "") for m in rv.marginals)))
+    print("       design point: " + ", ".join(f"{k} = {v:.5g} {unit.get(k, '')}".rstrip()
+                                              for k, v in f.x_star.items()))
     print("       importance alpha^2: " + ", ".join(f"{k} {v:.3f}" for k, v in zip(rv.names, f.importance)))
     if "sorm" in out:
         s = out["sorm"]
