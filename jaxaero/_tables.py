@@ -88,9 +88,11 @@ def check_increasing(where: str, name: str, x) -> None:
         )
 
 
-def write_table(path, header, data, comment=None) -> None:
+def write_table(path, header, data, comment=None, integer_columns=()) -> None:
     """Write ``data`` (rows × len(header)) as CSV with ``# comment`` lines first; floats are written
-    with ``repr`` (round-trip exact)."""
+    with ``repr`` (round-trip exact), the columns named in ``integer_columns`` (by header name, or the
+    header name before a `` [unit]`` suffix) as integers."""
+    ints = {i for i, h in enumerate(header) if h in integer_columns or h.split(" [", 1)[0] in integer_columns}
     with open(path, "w", newline="", encoding="utf-8") as fh:
         if comment:
             for line in comment.splitlines():
@@ -98,4 +100,4 @@ def write_table(path, header, data, comment=None) -> None:
         w = csv.writer(fh)
         w.writerow(header)
         for row in np.asarray(data):
-            w.writerow([repr(float(v)) for v in row])
+            w.writerow([str(int(v)) if i in ints and np.isfinite(v) else repr(float(v)) for i, v in enumerate(row)])

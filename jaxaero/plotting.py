@@ -59,19 +59,24 @@ def _figure(figsize):
     return fig
 
 
-def plot_result(result, title: str | None = None, node: int = 0):
+def plot_result(result, title: str | None = None, node: int = 0, dofs=("y", "z", "theta")):
     """Figure of a coupled run (:class:`jaxaero.simulate.SimulationResult`): section displacements
-    y, z (m) and θ (deg) and forces D, L (N/m), M (N·m/m) of ``node`` against time (s)."""
+    y, z (m) and θ (deg) and forces D, L (N/m), M (N·m/m) of ``node`` against time (s), one row per DOF
+    in ``dofs`` (the DOFs the structure has, e.g. ``("z", "theta")`` for a z–θ section:
+    :func:`jaxaero.io.structure_dofs`) with the force that works on it."""
     t = np.asarray(result.t, dtype=float)
     q = np.asarray(result.q, dtype=float)[:, node, :]
     F = np.asarray(result.forces, dtype=float)[:, node, :]
-    fig = _figure((10, 7))
-    axes = fig.subplots(3, 2, sharex=True)
+    rows = [i for i, k in enumerate(("y", "z", "theta")) if k in tuple(dofs)]
+    if not rows:
+        raise ValueError(f"plot_result: dofs must name some of 'y', 'z', 'theta', got {dofs!r}")
+    fig = _figure((10, 2.4 * len(rows) + 0.6))
+    axes = np.atleast_2d(fig.subplots(len(rows), 2, sharex=True))
     disp = [(q[:, 0], "y [m]"), (q[:, 1], "z [m]"), (np.rad2deg(q[:, 2]), "θ [deg]")]
     force = [(F[:, 0], "D [N/m]"), (F[:, 1], "L [N/m]"), (F[:, 2], "M [N·m/m]")]
-    for i in range(3):
+    for r, i in enumerate(rows):
         for j, (x, label) in enumerate((disp[i], force[i])):
-            ax = axes[i, j]
+            ax = axes[r, j]
             ax.plot(t, x, lw=0.8)
             ax.set_ylabel(label)
             ax.grid(True, lw=0.3)
@@ -82,9 +87,10 @@ def plot_result(result, title: str | None = None, node: int = 0):
     return fig
 
 
-def save_result_plot(result, path, title: str | None = None, dpi: int = 120) -> None:
+def save_result_plot(result, path, title: str | None = None, dpi: int = 120, node: int = 0,
+                     dofs=("y", "z", "theta")) -> None:
     """Write :func:`plot_result` to ``path`` (format from the suffix, e.g. ``.png``, ``.pdf``)."""
-    fig = plot_result(result, title=title)
+    fig = plot_result(result, title=title, node=node, dofs=dofs)
     fig.savefig(path, dpi=dpi)
 
 

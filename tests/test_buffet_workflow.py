@@ -252,8 +252,10 @@ def test_monte_carlo_outside_its_interval_is_explained(capsys):
     assert any(reason.startswith("nonlinearity") for reason in cmp["reasons"])
     assert main(base) == 0
     text = capsys.readouterr().out
-    assert "FD = frequency domain: QS linearised" in text and "MC = time-domain Monte Carlo: QS (nonlinear)" in text
-    assert "MC outside its interval around FD" in text and "nonlinearity" in text
+    # the frequency-domain line is called "spectral" (issue #31: "FD" means flutter derivatives elsewhere)
+    assert "spectral = frequency domain: QS linearised" in text
+    assert "MC = time-domain Monte Carlo: QS (nonlinear)" in text
+    assert "MC outside its interval around the spectral σ" in text and "nonlinearity" in text
 
 
 @pytest.mark.slow  # ≥ 15 s under load (compilation-bound); CI runs it in the slow pass

@@ -44,8 +44,12 @@ def test_simulate_json_and_csv(tmp_path, capsys):
     assert (cols["z"][0], cols["theta"][0]) == pytest.approx((0.1, 0.002))
     np.testing.assert_array_equal(cols["z"], cols["eta_1"])
     assert np.all(cols["y"] == 0.0)  # "zt" section: no lateral DOF
-    # the JSON statistics are those of the CSV columns (independent recomputation)
-    for k in ("y", "z", "theta"):
+    # the JSON statistics are those of the CSV columns (independent recomputation); only the DOFs the
+    # structure has are reported (issue #31: no "y rms 0 m" for a z-theta section; this loop ran over y too)
+    assert res["dofs"] == ["z", "theta"] and "y" not in res["rms"]
+    for k in res["dofs"]:
+        assert res["mean"][k] == pytest.approx(np.mean(cols[k]), rel=1e-12, abs=1e-300)
+        assert res["std"][k] == pytest.approx(np.std(cols[k]), rel=1e-12, abs=1e-300)
         assert res["rms"][k] == pytest.approx(np.sqrt(np.mean(cols[k] ** 2)), rel=1e-12, abs=1e-300)
         assert res["max"][k] == pytest.approx(np.max(np.abs(cols[k])), rel=1e-12, abs=1e-300)
 
@@ -55,7 +59,8 @@ def test_simulate_human_summary_with_overrides(capsys):
                "--node", "2"])
     assert rc == 0
     out = capsys.readouterr().out
-    assert "status: successful" in out and "model QS" in out and "U = 12 m/s" in out and "rms" in out
+    assert "status: successful" in out and "model QS" in out and "U = 12 m/s" in out
+    assert "mean" in out and "σ" in out  # mean and σ separately (issue #31; "rms" included the static mean)
 
 
 def test_bad_case_name_exits_2(capsys):
@@ -272,7 +277,7 @@ def test_diverged_run_reports_step_kind_and_statistics_before_the_divergence(tmp
     cols = read_result_csv(out)
     assert cols["t"].size == 4000
     # the statistics exclude the frozen tail: recomputed from the CSV rows before the divergence
-    for q in ("y", "z", "theta"):
+    for q in res["dofs"]:  # the structure's DOFs only (issue #31)
         assert res["rms"][q] == pytest.approx(np.sqrt(np.mean(cols[q][:nv] ** 2)), rel=1e-12, abs=1e-300)
         assert res["max"][q] == pytest.approx(np.max(np.abs(cols[q][:nv])), rel=1e-12, abs=1e-300)
     np.testing.assert_array_equal(cols["theta"][nv:], cols["theta"][nv - 1])

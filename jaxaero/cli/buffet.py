@@ -72,6 +72,8 @@ FMAX_FACTOR = 5.0
 DEFAULT_MC_SAMPLES = 32
 DOFS = ("y", "z", "theta")
 UNITS = ("m", "m", "rad")
+#: Human-readable text shows θ in degrees (JSON and CSV keep radians, with unit-bearing names).
+_TEXT_SCALE = np.array([1.0, 1.0, 180.0 / np.pi])
 
 
 def add_subparser(subparsers):
@@ -266,6 +268,9 @@ def run(args) -> int:
                "fd_std": _shape(std, n_nodes) if ok else None,
                "fd_peak_factor": _shape(np.asarray(_peak_factor(fd[i], args.duration)), n_nodes) if ok else None,
                "growth_rate": _finite_or_none(float(fd[i].growth_rate))}
+        # "spectral" names the frequency-domain (spectral) analysis; the fd_* keys are kept for compatibility
+        # ("FD" means flutter derivatives everywhere else in jaxaero)
+        row["spectral_std"], row["spectral_peak_factor"] = row["fd_std"], row["fd_peak_factor"]
         if fd_status[i] == "unstable":
             row["U_cr"] = u_cr.get(i)
             row["message"] = _unstable_text(u_cr.get(i))
@@ -284,15 +289,16 @@ def run(args) -> int:
 
     if args.json:
         out = {"case": case.name, "samples": samples, "dofs": list(DOFS), "units": list(UNITS),
-               "model": model_name, "fd_model": fd_label, "mc_model": mc_label, "admittance": adm_kind,
+               "model": model_name, "fd_model": fd_label, "spectral_model": fd_label, "mc_model": mc_label,
+               "admittance": adm_kind,
                "self_excited": se_kind, "turbulence": turb.describe(), "f_max_hz": f_max,
                "results": rows}
         if n_nodes > 1:
             out["node_x"] = np.asarray(x).tolist()
         print(json.dumps(out))
         return _exit_code(rows)
-    print(f"case {case.name}: sigma of (y [m], z [m], theta [rad]); wind {turb.describe()}; f_max {f_max:g} Hz")
-    print(f"  FD = {fd_label}")
+    print(f"case {case.name}: sigma of (y [m], z [m], theta [deg]); wind {turb.describe()}; f_max {f_max:g} Hz")
+    print(f"  spectral = {fd_label}")
     if samples:
         print(f"  MC = {mc_label}; {samples} members per speed, 95 % interval (Student t)")
     for i, row in enumerate(rows):
@@ -425,15 +431,17 @@ def _compare(fd_std, mc, half, model, adm, se_kind, counts, samples, args, t_dec
 def _text_row(row, res, x, n_nodes, samples):
     head = f"U = {row['U']:6.2f} m/s  "
     if row["status"] != "successful":
-        return head + (row.get("message") or f"FD status {row['status']}: {RESULTS[res.status]}")
-    std = np.asarray(res.node_std)
+        return head + (row.get("message") or f"spectral status {row['status']}: {RESULTS[res.status]}")
+    std = np.asarray(res.node_std) * _TEXT_SCALE  # θ in degrees in the text (rad in JSON and CSV)
     if n_nodes == 1:
-        line = head + "FD " + " ".join(f"{v:.4g}" for v in std[0])
+        line = head + "spectral " + " ".join(f"{v:.4g}" for v in std[0])
     else:
         k = np.argmax(std, axis=0)
-        line = head + "FD max along span " + " ".join(f"{std[k[j], j]:.4g} (x={float(x[k[j]]):g})" for j in range(3))
+        line = head + "spectral max along span " + " ".join(f"{std[k[j], j]:.4g} (x={float(x[k[j]]):g})"
+                                                            for j in range(3))
     if samples:
-        mc, h = np.asarray(row["mc_std"], dtype=float), np.asarray(row["mc_ci95"], dtype=float)  # None → NaN
+        mc = np.asarray(row["mc_std"], dtype=float) * _TEXT_SCALE  # None → NaN
+        h = np.asarray(row["mc_ci95"], dtype=float) * _TEXT_SCALE
         if n_nodes == 1:
             line += "  MC " + " ".join(f"{v:.4g}±{e:.2g}" for v, e in zip(mc, h))
         else:
@@ -441,14 +449,15 @@ def _text_row(row, res, x, n_nodes, samples):
         line += f"  ok {row['mc_status']['successful']}/{samples}"
         cmp = row["comparison"]
         if not cmp["all_within"]:
-            line += "\n    MC outside its interval around FD; differences: " + "; ".join(cmp["reasons"])
+            line += "\n    MC outside its interval around the spectral σ; differences: " + "; ".join(cmp["reasons"])
     return line
 
 
 def _write_csv(path, case, speeds, fd, fd_status, x, n_nodes, sigma, half):
-    header = ["U", "node", "x", "status_code", *(f"fd_std_{d}" for d in DOFS)]
+    unit = dict(zip(DOFS, UNITS))
+    header = ["U [m/s]", "node", "x [m]", "status_code", *(f"spectral_std_{d} [{unit[d]}]" for d in DOFS)]
     if sigma is not None:
-        header += [f"mc_std_{d}" for d in DOFS] + [f"mc_ci95_{d}" for d in DOFS]
+        header += [f"mc_std_{d} [{unit[d]}]" for d in DOFS] + [f"mc_ci95_{d} [{unit[d]}]" for d in DOFS]
     data = []
     xs = np.asarray(x) if n_nodes > 1 else np.zeros(1)
     for i, u in enumerate(speeds):
@@ -459,7 +468,7 @@ def _write_csv(path, case, speeds, fd, fd_status, x, n_nodes, sigma, half):
                 r += [*sigma[i, n], *half[i, n]]
             data.append(r)
     codes = ", ".join(f"{status_code(it)} = {name}" for name, it in RESULTS._name_to_item.items())
-    write_table(path, header, np.asarray(data, dtype=float),
+    write_table(path, header, np.asarray(data, dtype=float), integer_columns=("node", "status_code"),
                 comment=f"jaxaero buffet {case.name}: sigma of y [m], z [m], theta [rad] per speed and node\n"
                         f"status codes: {codes} (unstable rows have NaN sigma)")
 
@@ -469,7 +478,7 @@ def _plot(path, case, speeds, fd, fd_status, x, n_nodes, sigma):
 
     labels, units = ("y", "z", "θ"), UNITS
     if n_nodes > 1:
-        curves = {f"FD U = {u:g} m/s": np.asarray(fd[i].node_std) for i, u in enumerate(speeds)
+        curves = {f"spectral U = {u:g} m/s": np.asarray(fd[i].node_std) for i, u in enumerate(speeds)
                   if fd_status[i] == "successful"}
         if sigma is not None:
             curves.update({f"MC U = {u:g} m/s": sigma[i] for i, u in enumerate(speeds)})
@@ -480,7 +489,7 @@ def _plot(path, case, speeds, fd, fd_status, x, n_nodes, sigma):
         ok = [i for i in range(len(speeds)) if fd_status[i] == "successful"]
         if not ok:
             raise CLIError("--plot: no stable speed to plot")
-        curves = {"frequency domain": np.asarray([np.asarray(fd[i].node_std)[0] for i in ok])}
+        curves = {"spectral (frequency domain)": np.asarray([np.asarray(fd[i].node_std)[0] for i in ok])}
         xs = np.asarray([speeds[i] for i in ok])
         ref = {"Monte Carlo": (np.asarray(speeds), sigma[:, 0])} if sigma is not None else None
         fig = plot_sigma_along_span(xs, curves, labels, units, reference=ref, xlabel="mean wind speed U [m/s]",

@@ -36,7 +36,7 @@ import warnings
 import jax
 
 from ..forces import registry
-from ..io import load_case, result_summary, write_result_csv
+from ..io import load_case, result_summary, structure_dofs, write_result_csv
 from ..plotting import save_result_plot
 from ..simulate import MAX_STEPS, STABILITY_POLICIES, check_record_size, check_step_stability, record_bytes
 from ._common import (
@@ -183,6 +183,7 @@ def run(args) -> int:
         return EXIT_FAILED
     wall = time.perf_counter() - t0
     summary = result_summary(result, node=args.node)
+    dofs = structure_dofs(st)  # only the DOFs the structure has (a z–θ section: no y row, no D panel)
     ok = summary["status"] == "successful"  # on the host (no XLA program for the comparison)
     div_step = summary["diverged_step"]
     div_time = div_step * dt if div_step >= 0 else None
@@ -205,7 +206,8 @@ def run(args) -> int:
             raise CLIError(f"--out {args.out}: {e}") from None
     if args.plot:
         try:
-            save_result_plot(result, args.plot, title=f"{case.name}: {model_name}, U = {U:g} m/s")
+            save_result_plot(result, args.plot, title=f"{case.name}: {model_name}, U = {U:g} m/s", node=args.node,
+                             dofs=dofs)
         except (OSError, ValueError) as e:
             raise CLIError(f"--plot {args.plot}: {e}") from None
     if args.json:
@@ -218,8 +220,12 @@ def run(args) -> int:
             "diverged_step": div_step,
             "diverged_time": div_time,
             "divergence": divergence,
-            "rms": summary["rms"],
-            "max": summary["max"],
+            "dofs": list(dofs),
+            "rms": {k: summary["rms"][k] for k in dofs},
+            "mean": {k: summary["mean"][k] for k in dofs},
+            "std": {k: summary["std"][k] for k in dofs},
+            "max": {k: summary["max"][k] for k in dofs},
+            "units": {k: UNITS[k] for k in dofs},
             "node": args.node,
             "n_steps": n_steps,
             "dt": dt,
@@ -243,8 +249,10 @@ def run(args) -> int:
         if partial:
             print(f"  statistics over the {summary['n_valid']} samples before the divergence at t = {div_time:g} s "
                   "(the frozen tail is excluded)")
-        for k in ("y", "z", "theta"):
-            print(f"  {k:<5}  rms {summary['rms'][k]:.6g} {UNITS[k]:<3}  max |.| {summary['max'][k]:.6g} {UNITS[k]}")
+        for k in dofs:  # θ in degrees in the text (rad in JSON and CSV)
+            c, u = (180.0 / math.pi, "deg") if k == "theta" else (1.0, UNITS[k])
+            print(f"  {k:<5}  mean {c * summary['mean'][k]:.6g} {u:<3}  σ {c * summary['std'][k]:.6g} {u:<3}  "
+                  f"max |.| {c * summary['max'][k]:.6g} {u}")
         print(f"wall time: {wall:.2f} s")
         if args.out:
             print(f"wrote {args.out}")

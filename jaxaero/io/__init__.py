@@ -173,6 +173,7 @@ from .results import (
     result_columns,
     result_summary,
     status_fields,
+    structure_dofs,
     write_result_csv,
 )
 from .schema import FD_KINDS, STATIC_KINDS, STRUCTURE_KINDS, TOP_LEVEL, WIND_KINDS
@@ -201,6 +202,7 @@ __all__ = [
     "write_result_csv",
     "read_result_csv",
     "result_summary",
+    "structure_dofs",
     "result_columns",
     "status_fields",
     "is_successful",
