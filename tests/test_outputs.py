@@ -14,6 +14,7 @@ import json
 
 import matplotlib
 import numpy as np
+import pytest
 
 from jaxaero import flutter as fl
 from jaxaero.cli import main
@@ -132,3 +133,113 @@ def test_result_reprs_show_values_units_and_status():
                   seconds=1.5, chunk=256)
     text = repr(mc)
     assert "capacity=array(1000,) 80…80 m/s" in text and "seconds=1.5 s" in text and "beta=2.32635 (-)" in text
+
+
+# ---------------------------------------------------------------------------------------------------
+# 3. CLI: usage and suggestions, plain-text help, units
+# ---------------------------------------------------------------------------------------------------
+
+
+def test_misspelt_flag_gets_subcommand_usage_and_suggestion(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["flutter", "--sensitivites"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: jaxaero flutter")
+    assert "did you mean --sensitivities?" in err
+    with pytest.raises(SystemExit):
+        main(["flutter", "--method", "statespace"])
+    assert "did you mean 'state-space'?" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["fluter"])
+    assert "did you mean 'flutter'?" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["cases", "simulate", "flutter", "buffet", "reliability"])
+def test_help_is_plain_text(command, capsys):
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = capsys.readouterr().out
+    assert text.startswith(f"usage: jaxaero {command}")
+    for markup in ("`", ":class:", ":func:", ":mod:", ":data:", "**"):
+        assert markup not in text, markup
+
+
+def test_plain_text_strips_roles():
+    from jaxaero.cli._parser import plain_text
+
+    assert plain_text(":func:`jaxaero.flutter.in_wind_modes`") == "jaxaero.flutter.in_wind_modes"
+    assert plain_text(":class:`~jaxaero._results.RESULTS` ``successful`` **0**") == "RESULTS successful 0"
+
+
+def test_units_of_sensitivities_and_reliability_inputs():
+    from jaxaero.cli.flutter import sensitivity_unit
+    from jaxaero.cli.reliability import target_unit
+
+    st = load_case("iabse-1.1a").structure  # modes (z, theta): modal masses per kg/m and kg·m²/m
+    assert sensitivity_unit("structure.frequency_hz[1]", st) == "(m/s)/Hz"
+    assert sensitivity_unit("structure.modal_mass[0]", st) == "(m/s)/(kg/m)"
+    assert sensitivity_unit("structure.modal_mass[1]", st) == "(m/s)/(kg·m²/m)"
+    assert sensitivity_unit("rho") == "(m/s)/(kg/m³)" and sensitivity_unit("B") == "(m/s)/m"
+    assert target_unit("structure.frequency_hz[1]") == "Hz"
+    assert target_unit("structure.damping_ratio[0]") == "-"
+
+
+# ---------------------------------------------------------------------------------------------------
+# 4./5. buffet says "spectral" (not "FD"); CSV integers and units; simulate on a z–θ section
+# ---------------------------------------------------------------------------------------------------
+
+
+def test_buffet_spectral_names_integer_columns_and_units(capsys, tmp_path):
+    csv = tmp_path / "b.csv"
+    text = _run(capsys, ["buffet", "iabse-1.1a", "--speeds", "30", "--out", str(csv)]).out
+    assert "FD" not in text  # FD means flutter derivatives
+    assert "spectral = frequency domain" in text and "theta [deg]" in text
+    rows = [r for r in csv.read_text().splitlines() if not r.startswith("#")]
+    header = rows[0].split(",")
+    assert header[:4] == ["U [m/s]", "node", "x [m]", "status_code"]
+    assert header[4:] == ["spectral_std_y [m]", "spectral_std_z [m]", "spectral_std_theta [rad]"]
+    cells = rows[1].split(",")
+    assert cells[1] == "0" and cells[3] == "0"  # integers, written without a decimal point
+    out = json.loads(_run(capsys, ["buffet", "iabse-1.1a", "--speeds", "30", "--json"]).out)
+    r = out["results"][0]
+    assert r["spectral_std"] == r["fd_std"] and out["spectral_model"] == out["fd_model"]  # old keys kept
+    # text σ_θ in degrees = JSON σ_θ in rad × 180/π
+    sigma_deg = float(text.split("spectral ")[-1].split()[2])
+    assert sigma_deg == pytest.approx(np.degrees(r["spectral_std"][2]), rel=1e-3)
+
+
+def test_simulate_z_theta_section_reports_only_its_dofs(capsys, tmp_path):
+    import matplotlib.pyplot as plt
+
+    from jaxaero.io import read_result_csv
+    from jaxaero.plotting import plot_result
+
+    csv = tmp_path / "t.csv"
+    argv = ["simulate", "tacoma-mataich2025", "--duration", "2", "--out", str(csv)]
+    text = _run(capsys, argv).out
+    assert "  y " not in text and "rms" not in text
+    assert "  z      mean" in text and "deg" in text
+    out = json.loads(_run(capsys, [*argv, "--json"]).out)
+    assert out["dofs"] == ["z", "theta"] and set(out["std"]) == {"z", "theta"}
+    assert out["units"] == {"z": "m", "theta": "rad"}
+    cols = read_result_csv(csv)
+    # σ about the mean and the mean separately: rms² = mean² + σ² (an identity)
+    for k in out["dofs"]:
+        assert out["rms"][k] ** 2 == pytest.approx(out["mean"][k] ** 2 + out["std"][k] ** 2, rel=1e-9)
+        assert out["std"][k] == pytest.approx(np.std(cols[k]), rel=1e-12)
+    # θ in the text in degrees: the JSON's radians × 180/π
+    theta_line = next(line for line in text.splitlines() if line.strip().startswith("theta"))
+    assert float(theta_line.split("σ")[1].split()[0]) == pytest.approx(np.degrees(out["std"]["theta"]), rel=1e-5)
+    assert csv.read_text().splitlines()[1].startswith("t [s],eta_1,eta_2,y [m],z [m],theta [rad],D [N/m]")
+
+    class R:  # a tiny stand-in record
+        t = np.linspace(0, 1, 5)
+        q = np.zeros((5, 1, 3))
+        forces = np.ones((5, 1, 3))
+
+    fig = plot_result(R(), dofs=("z", "theta"))
+    labels = [a.get_ylabel() for a in fig.axes]
+    assert labels == ["z [m]", "L [N/m]", "θ [deg]", "M [N·m/m]"]
+    assert all(a.get_xlabel() in ("", "t [s]") for a in fig.axes)
+    plt.close(fig)
