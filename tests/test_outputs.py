@@ -243,3 +243,46 @@ def test_simulate_z_theta_section_reports_only_its_dofs(capsys, tmp_path):
     assert labels == ["z [m]", "L [N/m]", "θ [deg]", "M [N·m/m]"]
     assert all(a.get_xlabel() in ("", "t [s]") for a in fig.axes)
     plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------------------
+# 6. defaults consistent with the tool's own checks; neutral-stability wording
+# ---------------------------------------------------------------------------------------------------
+
+
+def test_default_transient_is_three_decay_times_of_the_slowest_mode():
+    import argparse
+
+    from jaxaero.buffeting import BuffetingAerodynamics, UnitAdmittance, aeroelastic_eigenvalues
+    from jaxaero.cli.buffet import _compare, default_transient
+
+    case = load_case("kavrakov2017-cantilever")
+    model = case.force_model(None)
+    # independent: the slowest decay 1/min(-Re λ) of the oscillatory aeroelastic eigenvalues at each speed
+    taus = []
+    for u in (30.0, 40.0, 50.0):
+        lam = np.asarray(aeroelastic_eigenvalues(case.structure, BuffetingAerodynamics(model, case.B), u))
+        taus.append(1.0 / np.min(-lam.real[lam.imag > 0]))
+    t = default_transient([*taus, None])
+    assert t == np.ceil(3 * max(taus)) and t >= 3 * max(taus)  # ~111 s, not the old 60 s
+    assert default_transient([5.0]) == 60.0  # never below 60 s
+    # with the default the tool's own transient check stays quiet
+    fd, half = np.array([[1.0, 2.0, 3.0]]), np.array([[0.1, 0.1, 0.1]])
+    out = _compare(fd, fd * 0.8, half, model, UnitAdmittance(), "model", {"successful": 8}, 8,
+                   argparse.Namespace(transient=t), max(taus))
+    assert not any(r.startswith("transient") for r in out["reasons"])
+    out = _compare(fd, fd * 0.8, half, model, UnitAdmittance(), "model", {"successful": 8}, 8,
+                   argparse.Namespace(transient=60.0), max(taus))
+    assert any(r.startswith("transient") for r in out["reasons"])
+
+
+def test_growth_rate_at_the_stability_limit_reads_as_neutral():
+    from types import SimpleNamespace
+
+    from jaxaero.cli.simulate import _divergence_text
+
+    rep = SimpleNamespace(growth_rate=4.253e-09, dt=0.05, dt_limit=1.0)
+    text = _divergence_text("physical", rep, 600.0)  # e-folding 2.4e8 s against a 600 s run
+    assert text.startswith("neutrally stable") and "stability limit" in text
+    grows = _divergence_text("physical", SimpleNamespace(growth_rate=0.1, dt=0.05, dt_limit=1.0), 600.0)
+    assert grows.startswith("physical: the linearised system is unstable")

@@ -64,12 +64,16 @@ from ..io.turbulence import COMPONENTS, SPECTRUM_KINDS, ComponentSpec, Turbulenc
 from ..wind import SpectralRepresentation
 from ._common import CLIError, exit_code
 
-__all__ = ["add_subparser", "run", "FMAX_FACTOR", "DEFAULT_MC_SAMPLES"]
+__all__ = ["add_subparser", "run", "FMAX_FACTOR", "DEFAULT_MC_SAMPLES", "default_transient"]
 
 #: Default upper frequency of the analysis: this many times the highest natural frequency (Hz).
 FMAX_FACTOR = 5.0
 #: Members per speed of ``--monte-carlo`` without ``--samples``.
 DEFAULT_MC_SAMPLES = 32
+#: Default discarded start-up of the Monte Carlo members: this many decay times 1/min(−Re λ) of the slowest
+#: aeroelastic mode (the start from rest has then decayed to e⁻³ ≈ 5 %), and at least MIN_TRANSIENT s.
+TRANSIENT_DECAY_TIMES = 3.0
+MIN_TRANSIENT = 60.0
 DOFS = ("y", "z", "theta")
 UNITS = ("m", "m", "rad")
 #: Human-readable text shows θ in degrees (JSON and CSV keep radians, with unit-bearing names).
@@ -88,7 +92,9 @@ def add_subparser(subparsers):
     p.add_argument("--model", default=None, help=f"force model, a registered name ({', '.join(registry.names())}; "
                    "per-speed models are built for each speed; default the case's)")
     p.add_argument("--duration", type=float, default=600.0, help="Monte Carlo record length after the transient (s)")
-    p.add_argument("--transient", type=float, default=60.0, help="discarded start-up of every member (s)")
+    p.add_argument("--transient", type=float, default=None,
+                   help=f"discarded start-up of every member (s; default: {TRANSIENT_DECAY_TIMES:g} decay times of "
+                   f"the slowest aeroelastic mode at the speeds run, at least {MIN_TRANSIENT:g} s)")
     p.add_argument("--dt", type=float, default=0.05, help="Monte Carlo time step (s)")
     p.add_argument("--fmax", type=float, default=None,
                    help=f"highest frequency of the analysis (Hz; default {FMAX_FACTOR:g} x the highest natural "
@@ -212,7 +218,7 @@ def run(args) -> int:
     for flag, v in (("--dt", args.dt), ("--duration", args.duration)):
         if not (math.isfinite(v) and v > 0):
             raise CLIError(f"{flag} {v!r}: must be finite and > 0 (s)")
-    if not (math.isfinite(args.transient) and args.transient >= 0):
+    if args.transient is not None and not (math.isfinite(args.transient) and args.transient >= 0):
         raise CLIError(f"--transient {args.transient!r}: must be finite and >= 0 (s)")
     if args.fmax is not None and not (math.isfinite(args.fmax) and args.fmax > 0):
         raise CLIError(f"--fmax {args.fmax!r}: must be finite and > 0 (Hz)")
@@ -254,6 +260,9 @@ def run(args) -> int:
     u_cr = _critical_speeds(st, aeros, speeds, fd_status)
 
     ens = None
+    t_decay = [_decay_time(st, aeros[i], u) if fd_status[i] == "successful" else None for i, u in enumerate(speeds)]
+    if args.transient is None:  # the default start-up: 3 decay times of the slowest mode
+        args.transient = default_transient(t_decay)
     if samples:
         sigma, half, counts = _monte_carlo(st, models, by_speed, speeds, spec, coh, x, turb, samples, args, f_max)
         ens = True
@@ -279,7 +288,7 @@ def run(args) -> int:
             row["mc_ci95"] = _shape(half[i], n_nodes)
             row["mc_status"] = counts[i]
             row["comparison"] = _compare(std if ok else None, sigma[i], half[i], model_at(i), adm, se_kind,
-                                         counts[i], samples, args, _decay_time(st, aeros[i], u) if ok else None)
+                                         counts[i], samples, args, t_decay[i] if ok else None)
         rows.append(row)
 
     if args.out is not None:
@@ -292,6 +301,7 @@ def run(args) -> int:
                "model": model_name, "fd_model": fd_label, "spectral_model": fd_label, "mc_model": mc_label,
                "admittance": adm_kind,
                "self_excited": se_kind, "turbulence": turb.describe(), "f_max_hz": f_max,
+               "transient_s": args.transient if samples else None,
                "results": rows}
         if n_nodes > 1:
             out["node_x"] = np.asarray(x).tolist()
@@ -300,7 +310,8 @@ def run(args) -> int:
     print(f"case {case.name}: sigma of (y [m], z [m], theta [deg]); wind {turb.describe()}; f_max {f_max:g} Hz")
     print(f"  spectral = {fd_label}")
     if samples:
-        print(f"  MC = {mc_label}; {samples} members per speed, 95 % interval (Student t)")
+        print(f"  MC = {mc_label}; {samples} members per speed, 95 % interval (Student t); start-up of "
+              f"{args.transient:g} s discarded")
     for i, row in enumerate(rows):
         print(_text_row(row, fd[i], x, n_nodes, samples))
     return _exit_code(rows)
@@ -378,6 +389,13 @@ def _monte_carlo(st, models, by_speed, speeds, spec, coh, x, turb, samples, args
     return np.concatenate(sig), np.concatenate(hal), counts
 
 
+def default_transient(decay_times) -> float:
+    """The default discarded start-up (s): :data:`TRANSIENT_DECAY_TIMES` × the longest of ``decay_times``
+    (s; None entries, unstable speeds, ignored), rounded up to whole seconds, at least :data:`MIN_TRANSIENT`."""
+    slowest = max([t for t in decay_times if t is not None], default=0.0)
+    return float(max(MIN_TRANSIENT, math.ceil(TRANSIENT_DECAY_TIMES * slowest)))
+
+
 def _decay_time(st, aero, U):
     """Decay time 1/min(−Re λ) (s) of the slowest oscillatory aeroelastic mode of the time-domain model
     at U (its own self-excited forces: what the Monte Carlo integrates)."""
@@ -416,9 +434,10 @@ def _compare(fd_std, mc, half, model, adm, se_kind, counts, samples, args, t_dec
         if se_kind != "model":
             reasons.append(f"self-excited forces: the frequency domain uses '{se_kind}', the Monte Carlo the model's "
                            "own motion terms (--self-excited model compares like with like)")
-        if t_decay is not None and args.transient < 2 * t_decay:
-            reasons.append(f"transient: the discarded start-up ({args.transient:g} s) is shorter than 2 decay times "
-                           f"of the slowest aeroelastic mode ({2 * t_decay:.3g} s): the start from rest lowers the "
+        if t_decay is not None and args.transient < TRANSIENT_DECAY_TIMES * t_decay * (1 - 1e-9):
+            reasons.append(f"transient: the discarded start-up ({args.transient:g} s) is shorter than "
+                           f"{TRANSIENT_DECAY_TIMES:g} decay times of the slowest aeroelastic mode "
+                           f"({TRANSIENT_DECAY_TIMES * t_decay:.3g} s): the start from rest lowers the "
                            "Monte Carlo σ (--transient)")
         if counts.get("successful", samples) < samples:
             reasons.append(f"only {counts.get('successful', 0)} of {samples} members succeeded")

@@ -109,7 +109,20 @@ def _run_length(case, args):
     return n, float(dt), int(save_every), note
 
 
-def _divergence_text(kind, rep):
+#: A growth rate whose e-folding time exceeds this many run durations is neutral stability (the system at
+#: its stability limit, e.g. at U_cr), not a divergence the run can show.
+NEUTRAL_EFOLDINGS = 100.0
+
+
+def _neutral(rep, duration) -> bool:
+    return duration is not None and rep.growth_rate * duration * NEUTRAL_EFOLDINGS < 1.0
+
+
+def _divergence_text(kind, rep, duration=None):
+    if kind == "physical" and _neutral(rep, duration):
+        return (f"neutrally stable: the linearised system is at its stability limit (growth rate "
+                f"{rep.growth_rate:.3g} 1/s, e-folding time {1 / rep.growth_rate:.3g} s, more than "
+                f"{NEUTRAL_EFOLDINGS:g} times the {duration:g} s run; e.g. U at U_cr)")
     if kind == "physical":
         return (f"physical: the linearised system is unstable (growth rate {rep.growth_rate:.4g} 1/s, "
                 f"e-folding time {1 / rep.growth_rate:.4g} s)")
@@ -167,8 +180,12 @@ def run(args) -> int:
         raise CLIError(f"--dt {dt:g}: {e}".replace(" (or stability='warn'/'off')", "") +
                        " (or --stability warn to run anyway)") from None
     if rep is not None and not rep.physically_stable:
-        print(f"jaxaero simulate: note: {_divergence_text('physical', rep)} at U = {U:g} m/s: a divergence of "
-              "this run is physical", file=sys.stderr)
+        if _neutral(rep, n_steps * dt):
+            print(f"jaxaero simulate: note: {_divergence_text('physical', rep, n_steps * dt)} at U = {U:g} m/s: "
+                  "oscillations neither grow nor decay measurably in this run", file=sys.stderr)
+        else:
+            print(f"jaxaero simulate: note: {_divergence_text('physical', rep)} at U = {U:g} m/s: a divergence of "
+                  "this run is physical", file=sys.stderr)
     t0 = time.perf_counter()
     try:
         result = case.run(model=model, U=U, duration=n_steps * dt, dt=dt, save_every=save_every,
