@@ -36,7 +36,6 @@ product; the same numbers to rounding), chosen automatically only where it is ex
 from __future__ import annotations
 
 import math
-import sys
 import time
 
 import equinox as eqx
@@ -549,22 +548,20 @@ class EnsembleResult(eqx.Module):
 
 
 class _Progress:
+    """The ensemble's bar (:func:`jaxaero._progress.progress_bar`: tqdm, on a terminal only), advanced
+    per chunk of members."""
+
     def __init__(self, total, enabled, stream=None):
-        self.total, self.enabled, self.done = total, enabled, 0
-        self.stream = stream or sys.stderr
-        self.t0 = time.perf_counter()
+        from ._progress import progress_bar
+
+        self.total, self.done = total, 0
+        self.bar = progress_bar(total, "ensemble", enabled, unit="member", stream=stream)
 
     def update(self, n):
         self.done += n
-        if not self.enabled:
-            return
-        frac = self.done / self.total
-        bar = "#" * int(30 * frac)
-        rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
-        self.stream.write(f"\rensemble [{bar:<30}] {self.done}/{self.total} members ({rate:.1f}/s)")
+        self.bar.update(n)
         if self.done >= self.total:
-            self.stream.write("\n")
-        self.stream.flush()
+            self.bar.close()
 
 
 #: Members vmapped together on one CPU device (:func:`run_ensemble`'s ``tile``).  Larger vmapped batches run

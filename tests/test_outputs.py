@@ -286,3 +286,52 @@ def test_growth_rate_at_the_stability_limit_reads_as_neutral():
     assert text.startswith("neutrally stable") and "stability limit" in text
     grows = _divergence_text("physical", SimpleNamespace(growth_rate=0.1, dt=0.05, dt_limit=1.0), 600.0)
     assert grows.startswith("physical: the linearised system is unstable")
+
+
+# ---------------------------------------------------------------------------------------------------
+# 7. progress bars: on a terminal only, per chunk
+# ---------------------------------------------------------------------------------------------------
+
+
+def test_progress_bar_only_on_a_terminal():
+    import io
+
+    from jaxaero._progress import progress_bar, wanted
+
+    class TTY(io.StringIO):
+        def isatty(self):
+            return True
+
+    pipe, tty = io.StringIO(), TTY()
+    assert not wanted(True, pipe) and wanted(True, tty) and not wanted(False, tty)  # --json: enabled=False
+    with progress_bar(4, "Monte Carlo", True, unit="sample", stream=pipe) as bar:
+        bar.update(4)
+    assert pipe.getvalue() == ""  # piped output stays clean
+    with progress_bar(4, "Monte Carlo", True, unit="sample", stream=tty) as bar:
+        bar.update(2)
+        bar.update(2)
+    assert "Monte Carlo" in tty.getvalue() and "/4 [" in tty.getvalue()  # drawn (tqdm redraws at its own rate)
+
+
+def test_monte_carlo_blocks_with_progress_give_the_same_outcomes(monkeypatch):
+    import jax
+    import jax.numpy as jnp
+
+    import jaxaero._progress as prog
+    from jaxaero.reliability import estimators as est
+
+    calls = []
+
+    def evaluate(u):  # a tiny limit state: g = 3 − u0, one outcome per sample
+        g = 3.0 - u[0]
+        return {"g": g, "outcome": jnp.where(g < 0, 1, 0)}
+
+    ls = type("L", (), {"dim": 1, "evaluate": staticmethod(evaluate)})()
+    u = jax.random.normal(jax.random.PRNGKey(0), (1000, 1))
+    one = est._evaluate_chunks(ls, u, 64)
+    monkeypatch.setattr(prog, "wanted", lambda enabled, stream=None: bool(enabled))
+    orig = est._evaluate_chunks
+    monkeypatch.setattr(est, "_evaluate_chunks", lambda ls_, ub, c: calls.append(ub.shape) or orig(ls_, ub, c))
+    blocks = est._evaluate_with_progress(ls, u, 64, True, "test")
+    np.testing.assert_array_equal(np.asarray(blocks["g"]), np.asarray(one["g"]))
+    assert len(calls) == 16 and len(set(calls)) == 1  # 16 equal blocks of 64 (one compiled shape)

@@ -250,7 +250,7 @@ def run(args) -> int:
         out["sorm"] = {"pf_breitung": s.pf_breitung, "beta_breitung": s.beta_breitung, "pf_tvedt": s.pf_tvedt,
                        "beta_tvedt": s.beta_tvedt, "curvatures": [float(k) for k in s.curvatures]}
     if samples:
-        mc = rl.monte_carlo(ls, samples, jax.random.PRNGKey(args.seed))
+        mc = rl.monte_carlo(ls, samples, jax.random.PRNGKey(args.seed), progress=not args.json)
         out["monte_carlo"] = {"pf": mc.pf, "beta": mc.beta, "ci95": list(mc.ci), "n": mc.n, "n_fail": mc.n_fail,
                               "n_undetermined": mc.n_undetermined, "pf_bounds": list(mc.pf_bounds),
                               "status_counts": mc.status_counts, "seconds": mc.seconds,
@@ -259,7 +259,8 @@ def run(args) -> int:
             _plot(mc, args.plot, case.name, args.u_max)
             out["plot"] = args.plot
     if args.is_samples:
-        is_ = rl.importance_sampling(ls, f.u_star, args.is_samples, jax.random.PRNGKey(args.seed + 1))
+        is_ = rl.importance_sampling(ls, f.u_star, args.is_samples, jax.random.PRNGKey(args.seed + 1),
+                                     progress=not args.json)
         out["importance_sampling"] = {"pf": is_.pf, "cov": is_.cov, "ci95": list(is_.ci), "n": is_.n,
                                       "n_undetermined": is_.n_undetermined}
     if args.json:

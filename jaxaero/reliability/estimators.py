@@ -138,6 +138,33 @@ def _evaluate_chunks(limit_state, u, chunk: int):
     return jax.lax.map(limit_state.evaluate, u, batch_size=min(int(chunk), u.shape[0]))
 
 
+#: Blocks of a sampling run with a progress bar (each block one call of the same compiled program).
+PROGRESS_BLOCKS = 20
+
+
+def _evaluate_with_progress(limit_state, u, chunk: int, progress: bool, desc: str):
+    """:func:`_evaluate_chunks` of ``u``, in host-side blocks of whole chunks (equal shapes: one compiled
+    program, the last block padded) when a progress bar is drawn (:mod:`jaxaero._progress`); one call
+    otherwise.  Each sample is evaluated on its own (vmapped), so the split does not change outcomes."""
+    from .._progress import progress_bar, wanted
+
+    n = u.shape[0]
+    if not wanted(progress) or n <= chunk:
+        return jax.block_until_ready(_evaluate_chunks(limit_state, u, chunk))
+    block = chunk * max(1, -(-n // (chunk * PROGRESS_BLOCKS)))
+    parts = []
+    with progress_bar(n, desc, progress, unit="sample") as bar:
+        for start in range(0, n, block):
+            ub = u[start:start + block]
+            m = ub.shape[0]
+            if m < block:
+                ub = jnp.concatenate([ub, jnp.repeat(ub[-1:], block - m, axis=0)])
+            out = jax.block_until_ready(_evaluate_chunks(limit_state, ub, chunk))
+            parts.append(jax.tree_util.tree_map(lambda a, m=m: np.asarray(a)[:m], out))
+            bar.update(m)
+    return jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts)
+
+
 def evaluate_batch(limit_state, u, chunk: int | None = None):
     """Outcomes of ``limit_state`` at the rows of u (n, dim) in one compiled call: ``jax.lax.map`` over
     chunks of rows, each chunk vmapped (every sample keeps its own status).  The chunk is
@@ -153,10 +180,12 @@ def _chunk(limit_state, chunk, where):
     return lapack_inline_chunk(limit_state, cap)
 
 
-def monte_carlo(limit_state, n: int, key=None, *, chunk: int | None = None, confidence: float = 0.95) -> MCResult:
+def monte_carlo(limit_state, n: int, key=None, *, chunk: int | None = None, confidence: float = 0.95,
+                progress: bool = False) -> MCResult:
     """Crude Monte Carlo of P(g < 0) with ``n`` samples of u ~ N(0, I) in one compiled call (chunks of at
     most ``chunk`` samples vmapped, :func:`evaluate_batch`); ``key`` a ``jax.random`` key (default
-    ``PRNGKey(0)``)."""
+    ``PRNGKey(0)``).  ``progress=True`` draws a progress bar on a terminal (the samples then run in
+    :data:`PROGRESS_BLOCKS` calls of the same compiled program)."""
     import time
 
     if int(n) < 1:
@@ -165,7 +194,7 @@ def monte_carlo(limit_state, n: int, key=None, *, chunk: int | None = None, conf
     t0 = time.perf_counter()
     u = jax.random.normal(key, (int(n), limit_state.dim))
     c = _chunk(limit_state, chunk, "monte_carlo")
-    out = jax.block_until_ready(_evaluate_chunks(limit_state, u, c))
+    out = _evaluate_with_progress(limit_state, u, c, progress, "Monte Carlo")
     seconds = time.perf_counter() - t0
     outcome = np.asarray(out.outcome)
     n_fail = int(np.sum(outcome == FAILURE))
@@ -344,15 +373,17 @@ class ISResult(eqx.Module):
 
 
 def importance_sampling(limit_state, center, n: int, key=None, *, chunk: int | None = None,
-                        confidence: float = 0.95) -> ISResult:
-    """P(g < 0) by importance sampling from N(center, I) (``center`` e.g. the FORM design point)."""
+                        confidence: float = 0.95, progress: bool = False) -> ISResult:
+    """P(g < 0) by importance sampling from N(center, I) (``center`` e.g. the FORM design point);
+    ``progress`` as in :func:`monte_carlo`."""
     import time
 
     key = jax.random.PRNGKey(1) if key is None else key
     t0 = time.perf_counter()
     center = jnp.asarray(center, dtype=float)
     u = jax.random.normal(key, (int(n), limit_state.dim)) + center[None, :]
-    out = jax.block_until_ready(evaluate_batch(limit_state, u, chunk))
+    out = _evaluate_with_progress(limit_state, u, _chunk(limit_state, chunk, "importance_sampling"), progress,
+                                  "importance sampling")
     seconds = time.perf_counter() - t0
     outcome = np.asarray(out.outcome)
     w = np.exp(np.asarray(-u @ center + 0.5 * center @ center))
