@@ -10,6 +10,8 @@ exclude_docs: |
   *.py
   __pycache__/
   figures/make_figures.py
+hooks:
+  - docs/hooks.py        # renders the docstrings' Sphinx roles (:func:`x` → x as code)
 theme:
   name: material
   font: false            # system fonts: nothing fetched when the pages are viewed offline

@@ -335,3 +335,55 @@ def test_monte_carlo_blocks_with_progress_give_the_same_outcomes(monkeypatch):
     blocks = est._evaluate_with_progress(ls, u, 64, True, "test")
     np.testing.assert_array_equal(np.asarray(blocks["g"]), np.asarray(one["g"]))
     assert len(calls) == 16 and len(set(calls)) == 1  # 16 equal blocks of 64 (one compiled shape)
+
+
+# ---------------------------------------------------------------------------------------------------
+# 8. docs: roles rendered, the getting-started tour generated from the README
+# ---------------------------------------------------------------------------------------------------
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+RAW_ROLE = r":(?:py:)?(?:func|class|mod|meth|attr|data|obj|exc|const):"
+
+
+def test_roles_hook_renders_sphinx_roles():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("docs_hooks", ROOT / "docs" / "hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    assert hooks.render_roles(":func:<code>strip_tensor</code>") == "<code>strip_tensor</code>"
+    assert hooks.render_roles(":class:<code>~jaxaero._results.RESULTS</code>") == "<code>RESULTS</code>"
+    assert hooks.render_roles("(:func:`jaxaero.structure.span_model`)") == "(jaxaero.structure.span_model)"
+    assert hooks.render_roles("core and :mod:identification)") == "core and identification)"
+
+
+def test_docs_site_has_no_raw_roles(tmp_path):
+    import re
+    import subprocess
+    import sys
+
+    pytest.importorskip("mkdocs")
+    pytest.importorskip("mkdocstrings")
+    site = tmp_path / "site"
+    run = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-d", str(site)], cwd=ROOT,
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-2000:]
+    pages = list((site / "api").rglob("*.html"))
+    assert len(pages) == 10
+    raw = {str(p.relative_to(site)): len(re.findall(RAW_ROLE, p.read_text(encoding="utf-8")))
+           for p in site.rglob("*.html")}
+    assert sum(raw.values()) == 0, {k: v for k, v in raw.items() if v}
+    assert "<code>strip_tensor</code>" in (site / "api" / "flutter" / "index.html").read_text(encoding="utf-8")
+
+
+def test_getting_started_tour_is_the_readme_tour():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("sync_tour", ROOT / "scripts" / "sync_tour.py")
+    sync = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sync)
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    doc = (ROOT / "docs" / "getting-started.md").read_text(encoding="utf-8")
+    tour = sync.readme_tour(readme)
+    assert tour.startswith("```bash\njaxaero cases") and "```python" in tour
+    assert tour in doc and sync.generated(doc, tour) == doc  # run scripts/sync_tour.py after editing the README
