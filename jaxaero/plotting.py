@@ -366,11 +366,12 @@ def plot_hysteresis_loops(psi_rad, measured, fitted, coefficients=("C_M",), *, l
             raise ValueError(f"plot_hysteresis_loops: loop {i} has {m.shape[1]} measured / {g.shape[1]} fitted "
                              f"coefficients, expected {n_c} ({coefficients})")
     loop_labels = [f"loop {i}" for i in range(len(psis))] if loop_labels is None else list(loop_labels)
+    colors = distinct_colors(len(psis))
     fig = _figure((4.2 * n_c + 0.6, 4.2))
     axes = np.atleast_1d(fig.subplots(1, n_c))
     for c, a in enumerate(axes):
         for i, (p, m, g) in enumerate(zip(psis, meas, fits)):
-            col = f"C{i % 10}"
+            col = colors[i]
             a.plot(np.rad2deg(p), m[:, c], ".", color=col, ms=3, alpha=0.6)
             a.plot(np.rad2deg(p), g[:, c], "-", color=col, lw=1.3, label=loop_labels[i])
         a.plot([], [], ".", color="0.3", label="measured")
@@ -378,21 +379,61 @@ def plot_hysteresis_loops(psi_rad, measured, fitted, coefficients=("C_M",), *, l
         a.set_xlabel("angle of attack ψ [deg]")
         a.set_ylabel(f"{coefficients[c]} [-]")
         a.grid(True, lw=0.3)
-        a.legend(fontsize=7)
+        if c == 0 or len(psis) <= 4:  # many loops: one legend (the first panel), not one per coefficient
+            a.legend(fontsize=7, ncol=2 if len(psis) > 6 else 1)
     fig.suptitle(title or "hysteresis loops: measured points and fit")
     return fig
+
+
+def distinct_colors(n: int) -> list:
+    """``n`` colours, all different: matplotlib's ten-colour cycle for n ≤ 10, ``tab20`` for n ≤ 20,
+    evenly spaced samples of ``turbo`` beyond."""
+    import matplotlib
+
+    if n <= 10:
+        return [f"C{i}" for i in range(n)]
+    if n <= 20:
+        cmap = matplotlib.colormaps["tab20"]
+        return [cmap(i) for i in range(n)]
+    cmap = matplotlib.colormaps["turbo"]
+    return [cmap(x) for x in np.linspace(0.05, 0.95, n)]
+
+
+#: Coefficient names as the package writes them everywhere (loops' components D, L, M are C_D, C_L, C_M).
+COEFFICIENT_NAMES = {"D": "C_D", "L": "C_L", "M": "C_M", "CD": "C_D", "CL": "C_L", "CM": "C_M"}
+
+
+def loop_labels(vstar, psi_rad, n) -> list:
+    """A label per loop that tells the loops apart: ``V* = 7``, with the mean angle and amplitude of ψ
+    (deg) added where several loops share a V* (``V* = 7, ψ = 3.5° ± 1°``), and a running number if
+    even those coincide."""
+    v = [float(x) for x in np.asarray(vstar)]
+    labels = [f"V* = {x:g}" for x in v]
+    for i, x in enumerate(v):
+        if v.count(x) > 1:
+            p = np.rad2deg(np.asarray(psi_rad[i], dtype=float)[: int(n[i])])
+            mean, amp = round(0.5 * (p.max() + p.min()), 2) + 0.0, round(0.5 * (p.max() - p.min()), 2)
+            labels[i] += f", ψ = {mean:g}° ± {amp:g}°"
+    for i, lab in enumerate(list(labels)):
+        if labels.count(lab) > 1:
+            same = [j for j, other in enumerate(labels) if other == lab]
+            for k, j in enumerate(same):
+                labels[j] = f"{lab} (#{k + 1})"
+    return labels
 
 
 def plot_loop_fit(data, predicted, *, title=None):
     """:func:`plot_hysteresis_loops` of a prepared loop batch (``identification.loops.LoopSet``: fields
     ``psi`` (L, n) rad, ``C`` (L, n, k), ``n`` valid samples per loop, ``vstar``, ``components``) against
     ``predicted`` (L, n, k), e.g. ``identification.loops.predict(fit.model, data)``; padding is
-    dropped and each loop is labelled with its reduced velocity V*."""
+    dropped and each loop is labelled with its reduced velocity V* (and its mean angle and amplitude
+    where V* repeats: :func:`loop_labels`), each in its own colour; the coefficients are named C_D, C_L,
+    C_M as in every other figure."""
     psi, C, P = np.asarray(data.psi), np.asarray(data.C), np.asarray(predicted)
     if P.shape != C.shape:
         raise ValueError(f"plot_loop_fit: predicted has shape {P.shape}, the loops' C {C.shape}")
     n = np.asarray(data.n).astype(int)
-    names = [{"CD": "C_D", "CL": "C_L", "CM": "C_M"}.get(c, c) for c in data.components]
+    names = [COEFFICIENT_NAMES.get(c, c) for c in data.components]
     return plot_hysteresis_loops([psi[i, : n[i]] for i in range(len(n))], [C[i, : n[i]] for i in range(len(n))],
                                  [P[i, : n[i]] for i in range(len(n))], names,
-                                 loop_labels=[f"V* = {v:g}" for v in np.asarray(data.vstar)], title=title)
+                                 loop_labels=loop_labels(data.vstar, psi, n), title=title)

@@ -387,3 +387,60 @@ def test_getting_started_tour_is_the_readme_tour():
     tour = sync.readme_tour(readme)
     assert tour.startswith("```bash\njaxaero cases") and "```python" in tour
     assert tour in doc and sync.generated(doc, tour) == doc  # run scripts/sync_tour.py after editing the README
+
+
+# ---------------------------------------------------------------------------------------------------
+# 9. figures: loop legend, colours, coefficient names; units on the axes
+# ---------------------------------------------------------------------------------------------------
+
+
+def _legend_texts(fig):
+    return [t.get_text() for a in fig.axes if a.get_legend() for t in a.get_legend().get_texts()]
+
+
+def test_loop_fit_legend_distinct_labels_and_colours():
+    import types
+
+    import matplotlib.colors as mcolors
+    import matplotlib.pyplot as plt
+
+    from jaxaero.plotting import plot_loop_fit
+
+    # 12 loops: 4 amplitudes × 3 mean angles at V* = 7 (a D10-like batch), components D, L, M
+    t = np.linspace(0, 2 * np.pi, 40)
+    psi = np.deg2rad(np.stack([m + a * np.sin(t) for m in (0.0, 2.0, 4.0) for a in (0.5, 1.0, 1.5, 2.0)]))
+    C = np.stack([np.stack([0.1 * p, 2 * p, 0.5 * p], -1) for p in psi])
+    data = types.SimpleNamespace(psi=psi, C=C, n=np.full(12, 40), vstar=np.full(12, 7.0), components=("D", "L", "M"))
+    fig = plot_loop_fit(data, C)
+    labels = [t for t in _legend_texts(fig)[: 12 + 2] if t.startswith("V*")]
+    assert len(labels) == 12 and len(set(labels)) == 12  # no repeated "V* = 7"
+    assert "V* = 7, ψ = 2° ± 1.5°" in labels  # mean angle and amplitude (deg) tell them apart
+    colours = {mcolors.to_hex(line.get_color()) for line in fig.axes[0].lines[:24:2]}
+    assert len(colours) == 12
+    assert [a.get_ylabel() for a in fig.axes] == ["C_D [-]", "C_L [-]", "C_M [-]"]  # not "D [-]"
+    assert all(a.get_xlabel() == "angle of attack ψ [deg]" for a in fig.axes)
+    plt.close(fig)
+
+
+def test_sigma_figures_show_theta_in_degrees(capsys, tmp_path):
+    import matplotlib.pyplot as plt
+
+    import jaxaero.plotting as plotting
+
+    seen = {}
+    orig = plotting.plot_sigma_along_span
+
+    def spy(x, sigma, labels, units=None, **kw):
+        seen.update(units=tuple(units), sigma=sigma)
+        return orig(x, sigma, labels, units, **kw)
+
+    plotting.plot_sigma_along_span = spy
+    try:
+        out = json.loads(_run(capsys, ["buffet", "iabse-1.1a", "--speeds", "20", "30", "--json",
+                                       "--plot", str(tmp_path / "s.png")]).out)
+    finally:
+        plotting.plot_sigma_along_span = orig
+    assert seen["units"] == ("m", "m", "deg")
+    curve = next(iter(seen["sigma"].values()))
+    np.testing.assert_allclose(curve[:, 2], np.degrees([r["spectral_std"][2] for r in out["results"]]), rtol=1e-12)
+    plt.close("all")

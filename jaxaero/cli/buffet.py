@@ -495,12 +495,13 @@ def _write_csv(path, case, speeds, fd, fd_status, x, n_nodes, sigma, half):
 def _plot(path, case, speeds, fd, fd_status, x, n_nodes, sigma):
     from ..plotting import plot_sigma_along_span, save_figure
 
-    labels, units = ("y", "z", "θ"), UNITS
+    labels, units = ("y", "z", "θ"), ("m", "m", "deg")  # θ in degrees in figures (rad in JSON and CSV)
+    sc = _TEXT_SCALE
     if n_nodes > 1:
-        curves = {f"spectral U = {u:g} m/s": np.asarray(fd[i].node_std) for i, u in enumerate(speeds)
+        curves = {f"spectral U = {u:g} m/s": np.asarray(fd[i].node_std) * sc for i, u in enumerate(speeds)
                   if fd_status[i] == "successful"}
         if sigma is not None:
-            curves.update({f"MC U = {u:g} m/s": sigma[i] for i, u in enumerate(speeds)})
+            curves.update({f"MC U = {u:g} m/s": sigma[i] * sc for i, u in enumerate(speeds)})
         if not curves:
             raise CLIError("--plot: no stable speed to plot")
         fig = plot_sigma_along_span(np.asarray(x), curves, labels, units, title=f"{case.name}: σ along the span")
@@ -508,9 +509,9 @@ def _plot(path, case, speeds, fd, fd_status, x, n_nodes, sigma):
         ok = [i for i in range(len(speeds)) if fd_status[i] == "successful"]
         if not ok:
             raise CLIError("--plot: no stable speed to plot")
-        curves = {"spectral (frequency domain)": np.asarray([np.asarray(fd[i].node_std)[0] for i in ok])}
+        curves = {"spectral (frequency domain)": np.asarray([np.asarray(fd[i].node_std)[0] for i in ok]) * sc}
         xs = np.asarray([speeds[i] for i in ok])
-        ref = {"Monte Carlo": (np.asarray(speeds), sigma[:, 0])} if sigma is not None else None
+        ref = {"Monte Carlo": (np.asarray(speeds), sigma[:, 0] * sc)} if sigma is not None else None
         fig = plot_sigma_along_span(xs, curves, labels, units, reference=ref, xlabel="mean wind speed U [m/s]",
                                     title=f"{case.name}: σ against U")
     save_figure(fig, path)
