@@ -444,3 +444,10 @@ def test_sigma_figures_show_theta_in_degrees(capsys, tmp_path):
     curve = next(iter(seen["sigma"].values()))
     np.testing.assert_allclose(curve[:, 2], np.degrees([r["spectral_std"][2] for r in out["results"]]), rtol=1e-12)
     plt.close("all")
+
+
+def test_misspelt_values_get_suggestions(capsys):
+    assert main(["flutter", "--method", "state-space", "--model", "lqss"]) == 2
+    assert "(did you mean 'LQS'?)" in capsys.readouterr().err
+    assert main(["reliability", "--wind", "gumbell:45,5", "--samples", "0"]) == 2
+    assert "(did you mean 'gumbel'?)" in capsys.readouterr().err

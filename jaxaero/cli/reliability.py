@@ -107,7 +107,11 @@ def _marginal(kind, p1, p2, flag, text, units):
             return rl.Weibull(p1, p2, units)
     except ValueError as e:
         raise CLIError(f"{flag} {text!r}: {e}") from None
-    raise CLIError(f"{flag} {text!r}: unknown distribution {kind!r}; valid: normal, lognormal, gumbel, weibull")
+    from ._parser import suggest
+
+    close = suggest(kind, ("normal", "lognormal", "gumbel", "weibull"))
+    hint = f" (did you mean {close!r}?)" if close else ""
+    raise CLIError(f"{flag} {text!r}: unknown distribution {kind!r}{hint}; valid: normal, lognormal, gumbel, weibull")
 
 
 def _section(case_arg):

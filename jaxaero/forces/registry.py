@@ -173,7 +173,11 @@ def get(name: str) -> ModelSpec:
     """The :class:`ModelSpec` of ``name`` (case-insensitive); ValueError listing the valid names."""
     key = name.upper() if isinstance(name, str) else name
     if key not in _REGISTRY:
-        raise ValueError(f"model {name!r}: unknown; valid: {', '.join(_REGISTRY)}")
+        import difflib
+
+        close = difflib.get_close_matches(str(key), list(_REGISTRY), n=1, cutoff=0.6)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"model {name!r}: unknown{hint}; valid: {', '.join(_REGISTRY)}")
     return _REGISTRY[key]
 
 
