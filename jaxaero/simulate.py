@@ -598,6 +598,8 @@ class StepStability:
     growth_rate: float
     resolved: bool
 
+    __repr__ = result_repr(units={"dt": "s", "eigenvalues": "1/s", "dt_limit": "s", "growth_rate": "1/s"})
+
     @property
     def divergence(self) -> str | None:
         """What a divergence of this run would be: ``"numerical"`` (Δt beyond RK4's region),

@@ -58,6 +58,7 @@ def test_flutter_mode_named_by_branch_of_origin(capsys, tmp_path):
     assert out["energy_dominant_mode"] == max(share, key=share.get) == "z"  # heave carries the energy at U_cr
     assert abs(out["flutter_mode_origin_hz"] - 0.278) < 1e-3
     assert set(out["mode_by_name"]) == {"z", "theta"}
+    assert out["units"]["U_cr"] == "m/s" and out["units"]["f_cr"] == "Hz" and out["units"]["K_cr"] == "-"
 
     text = _run(capsys, ["flutter"]).out
     assert "flutter mode: theta" in text and "0.278 Hz" in text

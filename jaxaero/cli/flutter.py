@@ -143,6 +143,11 @@ def _sensitivities(system, u_max, n_sweep):
     return out
 
 
+#: Units of the JSON's numbers (``"units"`` map; sensitivities: ``sensitivities_units``).
+FLUTTER_UNITS = {"U_max": "m/s", "U_cr": "m/s", "f_cr": "Hz", "K_cr": "-", "U_divergence": "m/s",
+                 "flutter_mode_origin_hz": "Hz", "mode": "modal coordinates [re, im], unit norm",
+                 "mode_participation": "-", "in_wind_modes": "U m/s, frequency_hz Hz, damping_ratio -"}
+
 #: Units of dU_cr/dp by parameter field (m/s per unit of the parameter).
 SENSITIVITY_UNITS = {"frequency_hz": "(m/s)/Hz", "damping_ratio": "m/s (per unit ζ)",
                      "modal_mass": "(m/s)/(unit of the modal mass)", "mass": "(m/s)/(unit of the mass entry)",
@@ -288,6 +293,7 @@ def run(args) -> int:
         return 2
     if args.plot and system is not None:
         _diagram(system, args.u_max, args.n_sweep, args.plot, out, case.name)
+    out["units"] = {k: u for k, u in FLUTTER_UNITS.items() if k in out}
     clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
     if args.json:
         print(json.dumps(clean, indent=2))

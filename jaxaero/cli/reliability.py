@@ -248,7 +248,8 @@ def run(args) -> int:
     f = rl.form(ls)
     out = {"case": case.name, "variables": rv.describe(), "targets": targets,
            "form": {"beta": f.beta, "pf": f.pf, "converged": f.converged, "iterations": f.n_iter,
-                    "design_point": f.x_star, "importance": dict(zip(rv.names, map(float, f.importance)))}}
+                    "design_point": f.x_star, "importance": dict(zip(rv.names, map(float, f.importance)))},
+           "units": {name: getattr(m, "units", "") for name, m in zip(rv.names, rv.marginals)}}
     if not args.no_sorm:
         s = rl.sorm(ls, f)
         out["sorm"] = {"pf_breitung": s.pf_breitung, "beta_breitung": s.beta_breitung, "pf_tvedt": s.pf_tvedt,
