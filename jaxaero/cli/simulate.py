@@ -2,9 +2,12 @@
 [--stability error|warn|off] [--max-record-mb MB] [--out result.csv] [--plot result.png] [--json]``: a
 coupled time-domain run of a case.
 
-Optionally writes the result CSV (columns ``t, eta_1 … eta_n, y, z, theta, D, L, M`` of node 0, or
-``--node``) and a figure, and prints a short summary (or one JSON object with ``--json``; its
-``status`` is the :class:`jaxaero._results.RESULTS` name, with ``status_code``).  ``--model`` takes any
+Optionally writes the result CSV (columns ``t [s], eta_1 … eta_n, y [m], z [m], theta [rad], D [N/m],
+L [N/m], M [N·m/m]`` of node 0, or ``--node``) and a figure, and prints a short summary (or one JSON
+object with ``--json``; its ``status`` is the :class:`jaxaero._results.RESULTS` name, with
+``status_code``).  The summary and the figure cover the DOFs the structure has (a z–θ section: z and θ,
+with L and M), each with its mean, σ about the mean and largest |value|; θ in degrees in the text and
+the figure, in radians in JSON (``units``) and CSV.  ``--model`` takes any
 name of the force-model registry (:func:`jaxaero.forces.registry.names`); per-speed models (CQS, MQS,
 MBM, CMBM) are built for the run's mean speed.  A run that did not complete (status diverged,
 nonfinite, or out_of_range — e.g. an angle of attack outside a table with ``extrapolation = "error"``)
