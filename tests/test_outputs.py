@@ -452,3 +452,20 @@ def test_misspelt_values_get_suggestions(capsys):
     assert "(did you mean 'LQS'?)" in capsys.readouterr().err
     assert main(["reliability", "--wind", "gumbell:45,5", "--samples", "0"]) == 2
     assert "(did you mean 'gumbel'?)" in capsys.readouterr().err
+
+
+def test_reliability_text_prints_units_of_inputs_and_design_point(capsys, monkeypatch):
+    from types import SimpleNamespace
+
+    import jaxaero.reliability as rl
+
+    # the FORM search itself is tested in tests/test_reliability.py; here only what is printed of it
+    monkeypatch.setattr(rl, "FlutterLimitState", lambda *a, **k: None)
+    fake = SimpleNamespace(beta=3.5752, pf=1.75e-4, converged=True, n_iter=7, u_star=np.zeros(2),
+                           x_star={"f_t": 0.27314, "U_wind": 75.705}, importance=np.array([0.029, 0.971]))
+    monkeypatch.setattr(rl, "form", lambda ls: fake)
+    argv = ["reliability", "--wind", "gumbel:45,5", "--random", "f_t=normal:0.278,0.008@structure.frequency_hz[1]",
+            "--samples", "0", "--is-samples", "0", "--no-sorm"]
+    text = _run(capsys, argv).out
+    assert "Normal(mean=0.278, std=0.008) [Hz]" in text and "[]" not in text
+    assert "design point: f_t = 0.27314 Hz, U_wind = 75.705 m/s" in text
