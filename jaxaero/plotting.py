@@ -112,7 +112,8 @@ _END_TEXT = {
 
 
 def plot_flutter_diagram(U, frequency_hz=None, damping_ratio=None, U_cr=None, *, f_cr=None, U_divergence=None,
-                         labels=None, tracked=None, flutter_branch=None, flutter_mode=None, title=None):
+                         labels=None, tracked=None, flutter_branch=None, flutter_mode=None, mode_shares=None,
+                         title=None):
     """V–f and V–ζ diagrams of a velocity sweep.
 
     Either ``tracked`` (a :class:`jaxaero.flutter.tracking.TrackedBranches`, branches already cut where
@@ -126,7 +127,8 @@ def plot_flutter_diagram(U, frequency_hz=None, damping_ratio=None, U_cr=None, *,
     both panels); ``U_divergence`` (m/s) a dotted line labelled "static divergence"; ``flutter_branch``
     the index of the branch that goes unstable (drawn thicker; an index into the plotted branches);
     ``flutter_mode`` the name of the flutter mode (the still-air mode its branch continues from), shown
-    in the U_cr legend entry and annotation."""
+    in the U_cr legend entry and annotation; ``mode_shares`` {mode name: kinetic-energy share} of the
+    flutter eigenvector, listed in the annotation."""
     from .flutter.tracking import track_branches  # core, numpy-only
 
     if tracked is None:
@@ -172,6 +174,8 @@ def plot_flutter_diagram(U, frequency_hz=None, damping_ratio=None, U_cr=None, *,
             lab += f", f_cr = {f_cr:.4f} Hz"
             ax[0].plot([U_cr], [f_cr], "o", color="r", ms=6, zorder=5)
             head = f"flutter mode: {flutter_mode}\n" if flutter_mode else ""
+            if mode_shares:
+                head += "energy shares: " + ", ".join(f"{k} {v:.2f}" for k, v in mode_shares.items()) + "\n"
             ax[0].annotate(f"{head}U_cr = {U_cr:.2f} m/s\nf_cr = {f_cr:.4f} Hz", (U_cr, f_cr),
                            textcoords="offset points", xytext=(10, -38), fontsize=9, color="r",
                            bbox={"boxstyle": "round", "fc": "white", "ec": "r", "alpha": 0.85})

@@ -75,10 +75,10 @@ def test_flutter_diagram_names_the_flutter_mode():
     f = np.tile([0.1, 0.3], (5, 1))
     z = np.stack([np.full(5, 0.01), np.linspace(0.02, -0.01, 5)], axis=1)
     fig = plot_flutter_diagram(U, f, z, U_cr=7.0, f_cr=0.3, flutter_branch=1, flutter_mode="theta",
-                               labels=["z", "theta"])
+                               mode_shares={"z": 0.79, "theta": 0.21}, labels=["z", "theta"])
     texts = [t.get_text() for a in fig.axes for t in a.get_legend().get_texts()]
     assert any("flutter (theta branch) U_cr = 7.00 m/s" in t for t in texts)
-    assert any("flutter mode: theta" in t.get_text() for t in fig.axes[0].texts)
+    assert any("flutter mode: theta\nenergy shares: z 0.79, theta 0.21" in t.get_text() for t in fig.axes[0].texts)
     assert [line.get_linewidth() for line in fig.axes[0].get_lines()[:2]] == [1.4, 2.2]
     plt.close(fig)
 

@@ -182,7 +182,7 @@ def _diagram(system, u_max, n_sweep, path, out, case_name=""):
         b = int(hits[0]) if hits.size else None
     fig = plot_flutter_diagram(None, tracked=tracked, U_cr=out.get("U_cr"), f_cr=out.get("f_cr"),
                                U_divergence=out.get("U_divergence"), flutter_branch=b,
-                               flutter_mode=out.get("flutter_mode_name"),
+                               flutter_mode=out.get("flutter_mode_name"), mode_shares=out.get("mode_participation"),
                                title=f"{case_name}: V–f / V–ζ ({out.get('method')})")
     save_figure(fig, path)
 
