@@ -59,19 +59,24 @@ def _figure(figsize):
     return fig
 
 
-def plot_result(result, title: str | None = None, node: int = 0):
+def plot_result(result, title: str | None = None, node: int = 0, dofs=("y", "z", "theta")):
     """Figure of a coupled run (:class:`jaxaero.simulate.SimulationResult`): section displacements
-    y, z (m) and θ (deg) and forces D, L (N/m), M (N·m/m) of ``node`` against time (s)."""
+    y, z (m) and θ (deg) and forces D, L (N/m), M (N·m/m) of ``node`` against time (s), one row per DOF
+    in ``dofs`` (the DOFs the structure has, e.g. ``("z", "theta")`` for a z–θ section:
+    :func:`jaxaero.io.structure_dofs`) with the force that works on it."""
     t = np.asarray(result.t, dtype=float)
     q = np.asarray(result.q, dtype=float)[:, node, :]
     F = np.asarray(result.forces, dtype=float)[:, node, :]
-    fig = _figure((10, 7))
-    axes = fig.subplots(3, 2, sharex=True)
+    rows = [i for i, k in enumerate(("y", "z", "theta")) if k in tuple(dofs)]
+    if not rows:
+        raise ValueError(f"plot_result: dofs must name some of 'y', 'z', 'theta', got {dofs!r}")
+    fig = _figure((10, 2.4 * len(rows) + 0.6))
+    axes = np.atleast_2d(fig.subplots(len(rows), 2, sharex=True))
     disp = [(q[:, 0], "y [m]"), (q[:, 1], "z [m]"), (np.rad2deg(q[:, 2]), "θ [deg]")]
     force = [(F[:, 0], "D [N/m]"), (F[:, 1], "L [N/m]"), (F[:, 2], "M [N·m/m]")]
-    for i in range(3):
+    for r, i in enumerate(rows):
         for j, (x, label) in enumerate((disp[i], force[i])):
-            ax = axes[i, j]
+            ax = axes[r, j]
             ax.plot(t, x, lw=0.8)
             ax.set_ylabel(label)
             ax.grid(True, lw=0.3)
@@ -82,9 +87,10 @@ def plot_result(result, title: str | None = None, node: int = 0):
     return fig
 
 
-def save_result_plot(result, path, title: str | None = None, dpi: int = 120) -> None:
+def save_result_plot(result, path, title: str | None = None, dpi: int = 120, node: int = 0,
+                     dofs=("y", "z", "theta")) -> None:
     """Write :func:`plot_result` to ``path`` (format from the suffix, e.g. ``.png``, ``.pdf``)."""
-    fig = plot_result(result, title=title)
+    fig = plot_result(result, title=title, node=node, dofs=dofs)
     fig.savefig(path, dpi=dpi)
 
 
@@ -106,7 +112,8 @@ _END_TEXT = {
 
 
 def plot_flutter_diagram(U, frequency_hz=None, damping_ratio=None, U_cr=None, *, f_cr=None, U_divergence=None,
-                         labels=None, tracked=None, flutter_branch=None, title=None):
+                         labels=None, tracked=None, flutter_branch=None, flutter_mode=None, mode_shares=None,
+                         title=None):
     """V–f and V–ζ diagrams of a velocity sweep.
 
     Either ``tracked`` (a :class:`jaxaero.flutter.tracking.TrackedBranches`, branches already cut where
@@ -118,7 +125,10 @@ def plot_flutter_diagram(U, frequency_hz=None, damping_ratio=None, U_cr=None, *,
     ``labels`` (n_branches,) mode names (default ``branch j``); ``U_cr`` (m/s) and ``f_cr`` (Hz) are
     drawn and annotated with their values when finite (a dashed red line; the flutter point marked on
     both panels); ``U_divergence`` (m/s) a dotted line labelled "static divergence"; ``flutter_branch``
-    the index of the branch that goes unstable (drawn thicker)."""
+    the index of the branch that goes unstable (drawn thicker; an index into the plotted branches);
+    ``flutter_mode`` the name of the flutter mode (the still-air mode its branch continues from), shown
+    in the U_cr legend entry and annotation; ``mode_shares`` {mode name: kinetic-energy share} of the
+    flutter eigenvector, listed in the annotation."""
     from .flutter.tracking import track_branches  # core, numpy-only
 
     if tracked is None:
@@ -158,12 +168,16 @@ def plot_flutter_diagram(U, frequency_hz=None, damping_ratio=None, U_cr=None, *,
     if U_cr is not None and np.isfinite(U_cr):
         for a in ax:
             a.axvline(U_cr, color="r", ls="--", lw=0.9)
-        lab = f"flutter U_cr = {U_cr:.2f} m/s"
+        lab = f"flutter U_cr = {U_cr:.2f} m/s" if not flutter_mode else (
+            f"flutter ({flutter_mode} branch) U_cr = {U_cr:.2f} m/s")
         if f_cr is not None and np.isfinite(f_cr):
             lab += f", f_cr = {f_cr:.4f} Hz"
             ax[0].plot([U_cr], [f_cr], "o", color="r", ms=6, zorder=5)
-            ax[0].annotate(f"U_cr = {U_cr:.2f} m/s\nf_cr = {f_cr:.4f} Hz", (U_cr, f_cr), textcoords="offset points",
-                           xytext=(10, -38), fontsize=9, color="r",
+            head = f"flutter mode: {flutter_mode}\n" if flutter_mode else ""
+            if mode_shares:
+                head += "energy shares: " + ", ".join(f"{k} {v:.2f}" for k, v in mode_shares.items()) + "\n"
+            ax[0].annotate(f"{head}U_cr = {U_cr:.2f} m/s\nf_cr = {f_cr:.4f} Hz", (U_cr, f_cr),
+                           textcoords="offset points", xytext=(10, -38), fontsize=9, color="r",
                            bbox={"boxstyle": "round", "fc": "white", "ec": "r", "alpha": 0.85})
         ax[1].plot([U_cr], [0.0], "o", color="r", ms=6, zorder=5)
         ax[1].plot([], [], color="r", ls="--", label=lab)
@@ -356,11 +370,12 @@ def plot_hysteresis_loops(psi_rad, measured, fitted, coefficients=("C_M",), *, l
             raise ValueError(f"plot_hysteresis_loops: loop {i} has {m.shape[1]} measured / {g.shape[1]} fitted "
                              f"coefficients, expected {n_c} ({coefficients})")
     loop_labels = [f"loop {i}" for i in range(len(psis))] if loop_labels is None else list(loop_labels)
+    colors = distinct_colors(len(psis))
     fig = _figure((4.2 * n_c + 0.6, 4.2))
     axes = np.atleast_1d(fig.subplots(1, n_c))
     for c, a in enumerate(axes):
         for i, (p, m, g) in enumerate(zip(psis, meas, fits)):
-            col = f"C{i % 10}"
+            col = colors[i]
             a.plot(np.rad2deg(p), m[:, c], ".", color=col, ms=3, alpha=0.6)
             a.plot(np.rad2deg(p), g[:, c], "-", color=col, lw=1.3, label=loop_labels[i])
         a.plot([], [], ".", color="0.3", label="measured")
@@ -368,21 +383,61 @@ def plot_hysteresis_loops(psi_rad, measured, fitted, coefficients=("C_M",), *, l
         a.set_xlabel("angle of attack ψ [deg]")
         a.set_ylabel(f"{coefficients[c]} [-]")
         a.grid(True, lw=0.3)
-        a.legend(fontsize=7)
+        if c == 0 or len(psis) <= 4:  # many loops: one legend (the first panel), not one per coefficient
+            a.legend(fontsize=7, ncol=2 if len(psis) > 6 else 1)
     fig.suptitle(title or "hysteresis loops: measured points and fit")
     return fig
+
+
+def distinct_colors(n: int) -> list:
+    """``n`` colours, all different: matplotlib's ten-colour cycle for n ≤ 10, ``tab20`` for n ≤ 20,
+    evenly spaced samples of ``turbo`` beyond."""
+    import matplotlib
+
+    if n <= 10:
+        return [f"C{i}" for i in range(n)]
+    if n <= 20:
+        cmap = matplotlib.colormaps["tab20"]
+        return [cmap(i) for i in range(n)]
+    cmap = matplotlib.colormaps["turbo"]
+    return [cmap(x) for x in np.linspace(0.05, 0.95, n)]
+
+
+#: Coefficient names as the package writes them everywhere (loops' components D, L, M are C_D, C_L, C_M).
+COEFFICIENT_NAMES = {"D": "C_D", "L": "C_L", "M": "C_M", "CD": "C_D", "CL": "C_L", "CM": "C_M"}
+
+
+def loop_labels(vstar, psi_rad, n) -> list:
+    """A label per loop that tells the loops apart: ``V* = 7``, with the mean angle and amplitude of ψ
+    (deg) added where several loops share a V* (``V* = 7, ψ = 3.5° ± 1°``), and a running number if
+    even those coincide."""
+    v = [float(x) for x in np.asarray(vstar)]
+    labels = [f"V* = {x:g}" for x in v]
+    for i, x in enumerate(v):
+        if v.count(x) > 1:
+            p = np.rad2deg(np.asarray(psi_rad[i], dtype=float)[: int(n[i])])
+            mean, amp = round(0.5 * (p.max() + p.min()), 2) + 0.0, round(0.5 * (p.max() - p.min()), 2)
+            labels[i] += f", ψ = {mean:g}° ± {amp:g}°"
+    for i, lab in enumerate(list(labels)):
+        if labels.count(lab) > 1:
+            same = [j for j, other in enumerate(labels) if other == lab]
+            for k, j in enumerate(same):
+                labels[j] = f"{lab} (#{k + 1})"
+    return labels
 
 
 def plot_loop_fit(data, predicted, *, title=None):
     """:func:`plot_hysteresis_loops` of a prepared loop batch (``identification.loops.LoopSet``: fields
     ``psi`` (L, n) rad, ``C`` (L, n, k), ``n`` valid samples per loop, ``vstar``, ``components``) against
     ``predicted`` (L, n, k), e.g. ``identification.loops.predict(fit.model, data)``; padding is
-    dropped and each loop is labelled with its reduced velocity V*."""
+    dropped and each loop is labelled with its reduced velocity V* (and its mean angle and amplitude
+    where V* repeats: :func:`loop_labels`), each in its own colour; the coefficients are named C_D, C_L,
+    C_M as in every other figure."""
     psi, C, P = np.asarray(data.psi), np.asarray(data.C), np.asarray(predicted)
     if P.shape != C.shape:
         raise ValueError(f"plot_loop_fit: predicted has shape {P.shape}, the loops' C {C.shape}")
     n = np.asarray(data.n).astype(int)
-    names = [{"CD": "C_D", "CL": "C_L", "CM": "C_M"}.get(c, c) for c in data.components]
+    names = [COEFFICIENT_NAMES.get(c, c) for c in data.components]
     return plot_hysteresis_loops([psi[i, : n[i]] for i in range(len(n))], [C[i, : n[i]] for i in range(len(n))],
                                  [P[i, : n[i]] for i in range(len(n))], names,
-                                 loop_labels=[f"V* = {v:g}" for v in np.asarray(data.vstar)], title=title)
+                                 loop_labels=loop_labels(data.vstar, psi, n), title=title)

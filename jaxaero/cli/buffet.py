@@ -64,14 +64,20 @@ from ..io.turbulence import COMPONENTS, SPECTRUM_KINDS, ComponentSpec, Turbulenc
 from ..wind import SpectralRepresentation
 from ._common import CLIError, add_set_argument, exit_code, load_case_with_overrides
 
-__all__ = ["add_subparser", "run", "FMAX_FACTOR", "DEFAULT_MC_SAMPLES"]
+__all__ = ["add_subparser", "run", "FMAX_FACTOR", "DEFAULT_MC_SAMPLES", "default_transient"]
 
 #: Default upper frequency of the analysis: this many times the highest natural frequency (Hz).
 FMAX_FACTOR = 5.0
 #: Members per speed of ``--monte-carlo`` without ``--samples``.
 DEFAULT_MC_SAMPLES = 32
+#: Default discarded start-up of the Monte Carlo members: this many decay times 1/min(−Re λ) of the slowest
+#: aeroelastic mode (the start from rest has then decayed to e⁻³ ≈ 5 %), and at least MIN_TRANSIENT s.
+TRANSIENT_DECAY_TIMES = 3.0
+MIN_TRANSIENT = 60.0
 DOFS = ("y", "z", "theta")
 UNITS = ("m", "m", "rad")
+#: Human-readable text shows θ in degrees (JSON and CSV keep radians, with unit-bearing names).
+_TEXT_SCALE = np.array([1.0, 1.0, 180.0 / np.pi])
 
 
 def add_subparser(subparsers):
@@ -87,7 +93,9 @@ def add_subparser(subparsers):
     p.add_argument("--model", default=None, help=f"force model, a registered name ({', '.join(registry.names())}; "
                    "per-speed models are built for each speed; default the case's)")
     p.add_argument("--duration", type=float, default=600.0, help="Monte Carlo record length after the transient (s)")
-    p.add_argument("--transient", type=float, default=60.0, help="discarded start-up of every member (s)")
+    p.add_argument("--transient", type=float, default=None,
+                   help=f"discarded start-up of every member (s; default: {TRANSIENT_DECAY_TIMES:g} decay times of "
+                   f"the slowest aeroelastic mode at the speeds run, at least {MIN_TRANSIENT:g} s)")
     p.add_argument("--dt", type=float, default=0.05, help="Monte Carlo time step (s)")
     p.add_argument("--fmax", type=float, default=None,
                    help=f"highest frequency of the analysis (Hz; default {FMAX_FACTOR:g} x the highest natural "
@@ -211,7 +219,7 @@ def run(args) -> int:
     for flag, v in (("--dt", args.dt), ("--duration", args.duration)):
         if not (math.isfinite(v) and v > 0):
             raise CLIError(f"{flag} {v!r}: must be finite and > 0 (s)")
-    if not (math.isfinite(args.transient) and args.transient >= 0):
+    if args.transient is not None and not (math.isfinite(args.transient) and args.transient >= 0):
         raise CLIError(f"--transient {args.transient!r}: must be finite and >= 0 (s)")
     if args.fmax is not None and not (math.isfinite(args.fmax) and args.fmax > 0):
         raise CLIError(f"--fmax {args.fmax!r}: must be finite and > 0 (Hz)")
@@ -253,6 +261,9 @@ def run(args) -> int:
     u_cr = _critical_speeds(st, aeros, speeds, fd_status)
 
     ens = None
+    t_decay = [_decay_time(st, aeros[i], u) if fd_status[i] == "successful" else None for i, u in enumerate(speeds)]
+    if args.transient is None:  # the default start-up: 3 decay times of the slowest mode
+        args.transient = default_transient(t_decay)
     if samples:
         sigma, half, counts = _monte_carlo(st, models, by_speed, speeds, spec, coh, x, turb, samples, args, f_max)
         ens = True
@@ -267,6 +278,9 @@ def run(args) -> int:
                "fd_std": _shape(std, n_nodes) if ok else None,
                "fd_peak_factor": _shape(np.asarray(_peak_factor(fd[i], args.duration)), n_nodes) if ok else None,
                "growth_rate": _finite_or_none(float(fd[i].growth_rate))}
+        # "spectral" names the frequency-domain (spectral) analysis; the fd_* keys are kept for compatibility
+        # ("FD" means flutter derivatives everywhere else in jaxaero)
+        row["spectral_std"], row["spectral_peak_factor"] = row["fd_std"], row["fd_peak_factor"]
         if fd_status[i] == "unstable":
             row["U_cr"] = u_cr.get(i)
             row["message"] = _unstable_text(u_cr.get(i))
@@ -275,7 +289,7 @@ def run(args) -> int:
             row["mc_ci95"] = _shape(half[i], n_nodes)
             row["mc_status"] = counts[i]
             row["comparison"] = _compare(std if ok else None, sigma[i], half[i], model_at(i), adm, se_kind,
-                                         counts[i], samples, args, _decay_time(st, aeros[i], u) if ok else None)
+                                         counts[i], samples, args, t_decay[i] if ok else None)
         rows.append(row)
 
     if args.out is not None:
@@ -285,17 +299,20 @@ def run(args) -> int:
 
     if args.json:
         out = {"case": case.name, "samples": samples, "dofs": list(DOFS), "units": list(UNITS),
-               "model": model_name, "fd_model": fd_label, "mc_model": mc_label, "admittance": adm_kind,
+               "model": model_name, "fd_model": fd_label, "spectral_model": fd_label, "mc_model": mc_label,
+               "admittance": adm_kind,
                "self_excited": se_kind, "turbulence": turb.describe(), "f_max_hz": f_max,
+               "transient_s": args.transient if samples else None,
                "results": rows}
         if n_nodes > 1:
             out["node_x"] = np.asarray(x).tolist()
         print(json.dumps(out))
         return _exit_code(rows)
-    print(f"case {case.name}: sigma of (y [m], z [m], theta [rad]); wind {turb.describe()}; f_max {f_max:g} Hz")
-    print(f"  FD = {fd_label}")
+    print(f"case {case.name}: sigma of (y [m], z [m], theta [deg]); wind {turb.describe()}; f_max {f_max:g} Hz")
+    print(f"  spectral = {fd_label}")
     if samples:
-        print(f"  MC = {mc_label}; {samples} members per speed, 95 % interval (Student t)")
+        print(f"  MC = {mc_label}; {samples} members per speed, 95 % interval (Student t); start-up of "
+              f"{args.transient:g} s discarded")
     for i, row in enumerate(rows):
         print(_text_row(row, fd[i], x, n_nodes, samples))
     return _exit_code(rows)
@@ -373,6 +390,13 @@ def _monte_carlo(st, models, by_speed, speeds, spec, coh, x, turb, samples, args
     return np.concatenate(sig), np.concatenate(hal), counts
 
 
+def default_transient(decay_times) -> float:
+    """The default discarded start-up (s): :data:`TRANSIENT_DECAY_TIMES` × the longest of ``decay_times``
+    (s; None entries, unstable speeds, ignored), rounded up to whole seconds, at least :data:`MIN_TRANSIENT`."""
+    slowest = max([t for t in decay_times if t is not None], default=0.0)
+    return float(max(MIN_TRANSIENT, math.ceil(TRANSIENT_DECAY_TIMES * slowest)))
+
+
 def _decay_time(st, aero, U):
     """Decay time 1/min(−Re λ) (s) of the slowest oscillatory aeroelastic mode of the time-domain model
     at U (its own self-excited forces: what the Monte Carlo integrates)."""
@@ -411,9 +435,10 @@ def _compare(fd_std, mc, half, model, adm, se_kind, counts, samples, args, t_dec
         if se_kind != "model":
             reasons.append(f"self-excited forces: the frequency domain uses '{se_kind}', the Monte Carlo the model's "
                            "own motion terms (--self-excited model compares like with like)")
-        if t_decay is not None and args.transient < 2 * t_decay:
-            reasons.append(f"transient: the discarded start-up ({args.transient:g} s) is shorter than 2 decay times "
-                           f"of the slowest aeroelastic mode ({2 * t_decay:.3g} s): the start from rest lowers the "
+        if t_decay is not None and args.transient < TRANSIENT_DECAY_TIMES * t_decay * (1 - 1e-9):
+            reasons.append(f"transient: the discarded start-up ({args.transient:g} s) is shorter than "
+                           f"{TRANSIENT_DECAY_TIMES:g} decay times of the slowest aeroelastic mode "
+                           f"({TRANSIENT_DECAY_TIMES * t_decay:.3g} s): the start from rest lowers the "
                            "Monte Carlo σ (--transient)")
         if counts.get("successful", samples) < samples:
             reasons.append(f"only {counts.get('successful', 0)} of {samples} members succeeded")
@@ -426,15 +451,17 @@ def _compare(fd_std, mc, half, model, adm, se_kind, counts, samples, args, t_dec
 def _text_row(row, res, x, n_nodes, samples):
     head = f"U = {row['U']:6.2f} m/s  "
     if row["status"] != "successful":
-        return head + (row.get("message") or f"FD status {row['status']}: {RESULTS[res.status]}")
-    std = np.asarray(res.node_std)
+        return head + (row.get("message") or f"spectral status {row['status']}: {RESULTS[res.status]}")
+    std = np.asarray(res.node_std) * _TEXT_SCALE  # θ in degrees in the text (rad in JSON and CSV)
     if n_nodes == 1:
-        line = head + "FD " + " ".join(f"{v:.4g}" for v in std[0])
+        line = head + "spectral " + " ".join(f"{v:.4g}" for v in std[0])
     else:
         k = np.argmax(std, axis=0)
-        line = head + "FD max along span " + " ".join(f"{std[k[j], j]:.4g} (x={float(x[k[j]]):g})" for j in range(3))
+        line = head + "spectral max along span " + " ".join(f"{std[k[j], j]:.4g} (x={float(x[k[j]]):g})"
+                                                            for j in range(3))
     if samples:
-        mc, h = np.asarray(row["mc_std"], dtype=float), np.asarray(row["mc_ci95"], dtype=float)  # None → NaN
+        mc = np.asarray(row["mc_std"], dtype=float) * _TEXT_SCALE  # None → NaN
+        h = np.asarray(row["mc_ci95"], dtype=float) * _TEXT_SCALE
         if n_nodes == 1:
             line += "  MC " + " ".join(f"{v:.4g}±{e:.2g}" for v, e in zip(mc, h))
         else:
@@ -442,14 +469,15 @@ def _text_row(row, res, x, n_nodes, samples):
         line += f"  ok {row['mc_status']['successful']}/{samples}"
         cmp = row["comparison"]
         if not cmp["all_within"]:
-            line += "\n    MC outside its interval around FD; differences: " + "; ".join(cmp["reasons"])
+            line += "\n    MC outside its interval around the spectral σ; differences: " + "; ".join(cmp["reasons"])
     return line
 
 
 def _write_csv(path, case, speeds, fd, fd_status, x, n_nodes, sigma, half):
-    header = ["U", "node", "x", "status_code", *(f"fd_std_{d}" for d in DOFS)]
+    unit = dict(zip(DOFS, UNITS))
+    header = ["U [m/s]", "node", "x [m]", "status_code", *(f"spectral_std_{d} [{unit[d]}]" for d in DOFS)]
     if sigma is not None:
-        header += [f"mc_std_{d}" for d in DOFS] + [f"mc_ci95_{d}" for d in DOFS]
+        header += [f"mc_std_{d} [{unit[d]}]" for d in DOFS] + [f"mc_ci95_{d} [{unit[d]}]" for d in DOFS]
     data = []
     xs = np.asarray(x) if n_nodes > 1 else np.zeros(1)
     for i, u in enumerate(speeds):
@@ -460,7 +488,7 @@ def _write_csv(path, case, speeds, fd, fd_status, x, n_nodes, sigma, half):
                 r += [*sigma[i, n], *half[i, n]]
             data.append(r)
     codes = ", ".join(f"{status_code(it)} = {name}" for name, it in RESULTS._name_to_item.items())
-    write_table(path, header, np.asarray(data, dtype=float),
+    write_table(path, header, np.asarray(data, dtype=float), integer_columns=("node", "status_code"),
                 comment=f"jaxaero buffet {case.name}: sigma of y [m], z [m], theta [rad] per speed and node\n"
                         f"status codes: {codes} (unstable rows have NaN sigma)")
 
@@ -468,12 +496,13 @@ def _write_csv(path, case, speeds, fd, fd_status, x, n_nodes, sigma, half):
 def _plot(path, case, speeds, fd, fd_status, x, n_nodes, sigma):
     from ..plotting import plot_sigma_along_span, save_figure
 
-    labels, units = ("y", "z", "θ"), UNITS
+    labels, units = ("y", "z", "θ"), ("m", "m", "deg")  # θ in degrees in figures (rad in JSON and CSV)
+    sc = _TEXT_SCALE
     if n_nodes > 1:
-        curves = {f"FD U = {u:g} m/s": np.asarray(fd[i].node_std) for i, u in enumerate(speeds)
+        curves = {f"spectral U = {u:g} m/s": np.asarray(fd[i].node_std) * sc for i, u in enumerate(speeds)
                   if fd_status[i] == "successful"}
         if sigma is not None:
-            curves.update({f"MC U = {u:g} m/s": sigma[i] for i, u in enumerate(speeds)})
+            curves.update({f"MC U = {u:g} m/s": sigma[i] * sc for i, u in enumerate(speeds)})
         if not curves:
             raise CLIError("--plot: no stable speed to plot")
         fig = plot_sigma_along_span(np.asarray(x), curves, labels, units, title=f"{case.name}: σ along the span")
@@ -481,9 +510,9 @@ def _plot(path, case, speeds, fd, fd_status, x, n_nodes, sigma):
         ok = [i for i in range(len(speeds)) if fd_status[i] == "successful"]
         if not ok:
             raise CLIError("--plot: no stable speed to plot")
-        curves = {"frequency domain": np.asarray([np.asarray(fd[i].node_std)[0] for i in ok])}
+        curves = {"spectral (frequency domain)": np.asarray([np.asarray(fd[i].node_std)[0] for i in ok]) * sc}
         xs = np.asarray([speeds[i] for i in ok])
-        ref = {"Monte Carlo": (np.asarray(speeds), sigma[:, 0])} if sigma is not None else None
+        ref = {"Monte Carlo": (np.asarray(speeds), sigma[:, 0] * sc)} if sigma is not None else None
         fig = plot_sigma_along_span(xs, curves, labels, units, reference=ref, xlabel="mean wind speed U [m/s]",
                                     title=f"{case.name}: σ against U")
     save_figure(fig, path)

@@ -22,8 +22,12 @@ the V–f and V–ζ diagrams.  ``--speeds U1 U2 …`` adds the in-wind modes at
 (:func:`jaxaero.flutter.in_wind_modes`: frequency, damping ratio and modal shape of every mode, p-k for
 ``pk``, eigenvalues of A(U) for ``state-space``/``rfa``), in the case's mode order and by its mode names
 (``[structure] mode_names``); the JSON also names the case modes (``mode_names``) and says which of them
-make up the flutter mode (``mode_participation``: kinetic-energy shares, ``flutter_mode_name``: the
-largest; ``branch`` is the sweep's branch index, ordered by still-air frequency).
+make up the flutter mode: ``flutter_mode_name`` is the mode the flutter branch starts from in still air
+(its branch of origin: IABSE 1.1a flutters on the torsional branch, 0.278 Hz falling to 0.194 Hz, so
+"theta"), ``mode_participation`` the kinetic-energy shares of the flutter eigenvector at U_cr,
+``energy_dominant_mode`` the largest of them, ``mode_by_name`` the mode vector by mode name; ``branch``
+is the index of the seeding sweep's branch whose seed converged to U_cr, ordered by still-air frequency,
+which can be a neighbouring branch that reached the same root).
 
 Exit code (the policy of every command, ``jaxaero --help``): 0 for an answer — U_cr found
 (``successful``), no flutter up to ``--u-max`` (``no_instability``), static divergence first
@@ -49,9 +53,9 @@ from ..aero.derivatives import FlatPlateDerivatives
 from ..aero.rational import flat_plate_jones
 from ..aero.static import LinearStaticCoefficients
 from ..conventions import reduced_frequency
-from ..flutter.inwind import participation
+from ..flutter.inwind import _assign, participation
 from ..flutter.roots import unresolved_warning
-from ..flutter.tracking import tracked_sweep
+from ..flutter.tracking import branch_modes, branch_origin, tracked_sweep
 from ..forces import registry
 from ..forces.base import AbstractLinearForceModel
 from ..plotting import plot_flutter_diagram, save_figure
@@ -150,6 +154,30 @@ def _sensitivities(system, u_max, n_sweep):
     return out
 
 
+#: Units of the JSON's numbers (``"units"`` map; sensitivities: ``sensitivities_units``).
+FLUTTER_UNITS = {"U_max": "m/s", "U_cr": "m/s", "f_cr": "Hz", "K_cr": "-", "U_divergence": "m/s",
+                 "flutter_mode_origin_hz": "Hz", "mode": "modal coordinates [re, im], unit norm",
+                 "mode_participation": "-", "in_wind_modes": "U m/s, frequency_hz Hz, damping_ratio -"}
+
+#: Units of dU_cr/dp by parameter field (m/s per unit of the parameter).
+SENSITIVITY_UNITS = {"frequency_hz": "(m/s)/Hz", "damping_ratio": "m/s (per unit ζ)",
+                     "modal_mass": "(m/s)/(unit of the modal mass)", "mass": "(m/s)/(unit of the mass entry)",
+                     "damping": "(m/s)/(unit of the damping entry)", "stiffness": "(m/s)/(unit of the stiffness entry)",
+                     "B": "(m/s)/m", "rho": "(m/s)/(kg/m³)", "slope": "(m/s)·rad"}
+
+
+def sensitivity_unit(key: str, structure=None) -> str:
+    """The unit of the sensitivity ``key`` (``structure.frequency_hz[1]`` → ``(m/s)/Hz``); for the modal
+    masses of a section model (one node: ``structure`` given) per kg/m (y, z modes) or kg·m²/m (θ modes)."""
+    field = key.split("[", 1)[0].split(" ", 1)[0].rsplit(".", 1)[-1]
+    if field == "modal_mass" and structure is not None and hasattr(structure, "mode_shapes"):
+        phi = np.asarray(structure.mode_shapes, dtype=float)
+        if phi.shape[0] == 1:
+            m = int(key.split("[", 1)[1].rstrip("]"))
+            return "(m/s)/(kg·m²/m)" if int(np.argmax(np.abs(phi[0, :, m]))) == 2 else "(m/s)/(kg/m)"
+    return SENSITIVITY_UNITS.get(field, "")
+
+
 def _diagram(system, u_max, n_sweep, path, out, case_name=""):
     """V–f / V–ζ diagram: branches named after the structural modes, tracked by continuity and cut where
     they stop being oscillatory (:func:`jaxaero.flutter.tracking.tracked_sweep`), U_cr, f_cr, U_d."""
@@ -157,10 +185,26 @@ def _diagram(system, u_max, n_sweep, path, out, case_name=""):
     sw = fl.pk_sweep(system, Us) if isinstance(system, fl.DerivativeSystem) else fl.eigen_sweep(system, Us)
     B = getattr(system, "B", None) or getattr(getattr(system, "model", None), "B", None)  # chord, for mode names
     tracked = tracked_sweep(sw, system.structure, None if B is None else float(B))
+    b = None
+    if out.get("flutter_mode_name") in out.get("mode_names", ()):  # the flutter branch (its mode of origin)
+        origin = out["mode_names"].index(out["flutter_mode_name"])
+        sel = np.flatnonzero(np.asarray(sw.eigenvalues)[0].imag > 0)
+        hits = np.flatnonzero(branch_modes(sw, system.structure)[sel] == origin)
+        b = int(hits[0]) if hits.size else None
     fig = plot_flutter_diagram(None, tracked=tracked, U_cr=out.get("U_cr"), f_cr=out.get("f_cr"),
-                               U_divergence=out.get("U_divergence"), flutter_branch=out.get("branch"),
+                               U_divergence=out.get("U_divergence"), flutter_branch=b,
+                               flutter_mode=out.get("flutter_mode_name"), mode_shares=out.get("mode_participation"),
                                title=f"{case_name}: V–f / V–ζ ({out.get('method')})")
     save_figure(fig, path)
+
+
+def _still_air_hz(structure) -> np.ndarray:
+    """Still-air frequency (Hz) of each structural mode, in the structure's mode order."""
+    lam, V = fl.sweeps.still_air_modes(structure)
+    n = structure.n_modes
+    f = np.empty(n)
+    f[_assign(participation(structure, np.asarray(V)[:n].T))] = np.abs(np.asarray(lam).imag) / (2 * np.pi)
+    return f
 
 
 def _status(item) -> dict:
@@ -239,10 +283,19 @@ def run(args) -> int:
                 if np.all(np.isfinite(mode)):  # which of the case's modes the flutter mode is made of
                     share = participation(case.structure, mode)
                     out["mode_participation"] = {nm: float(x) for nm, x in zip(case.modes, share)}
-                    out["flutter_mode_name"] = case.modes[int(np.argmax(share))]
+                    out["mode_by_name"] = {nm: [float(v.real), float(v.imag)] for nm, v in zip(case.modes, mode)}
+                    # the flutter mode is named by its branch of origin (the still-air mode it continues
+                    # from); the energy-dominant modal coordinate at U_cr is extra information
+                    origin = branch_origin(system, float(r.U_cr), float(r.omega_cr))
+                    out["flutter_mode_name"] = case.modes[origin]
+                    out["flutter_mode_origin_hz"] = float(_still_air_hz(case.structure)[origin])
+                    out["energy_dominant_mode"] = case.modes[int(np.argmax(share))]
                 if args.sensitivities:
                     out["sensitivities"], out["sensitivities_status"] = _finite_sensitivities(
                         r, system, args.u_max, args.n_sweep)
+                    if out["sensitivities"]:
+                        out["sensitivities_units"] = {k: sensitivity_unit(k, case.structure)
+                                                      for k in out["sensitivities"]}
         if args.speeds is not None:
             if system is None or method in ("mbm", "cmbm"):
                 raise ValueError("--speeds: in-wind modes need --method pk, state-space or rfa "
@@ -253,6 +306,7 @@ def run(args) -> int:
         return 2
     if args.plot and system is not None:
         _diagram(system, args.u_max, args.n_sweep, args.plot, out, case.name)
+    out["units"] = {k: u for k, u in FLUTTER_UNITS.items() if k in out}
     clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
     if args.json:
         print(json.dumps(clean, indent=2))
@@ -270,13 +324,22 @@ def run(args) -> int:
             print("  " + unresolved_warning(out["unresolved_crossings_below"]).lstrip("; "))
         if clean.get("U_divergence") is not None:
             print(f"  static divergence at U = {out['U_divergence']:.4f} m/s")
+        if clean.get("flutter_mode_name"):
+            f0 = clean.get("flutter_mode_origin_hz")
+            print(f"  flutter mode: {out['flutter_mode_name']} (the branch that starts as still-air mode "
+                  f"{out['flutter_mode_name']}{', %.3f Hz' % f0 if f0 else ''})")
+            print("  kinetic-energy shares at U_cr: "
+                  + ", ".join(f"{k} {v:.3f}" for k, v in out["mode_participation"].items())
+                  + f"  (largest: {out['energy_dominant_mode']})")
         if clean.get("mode"):
-            print("  flutter mode (modal coordinates): "
-                  + ", ".join(f"{a:+.4f}{b:+.4f}i" for a, b in clean["mode"]))
+            names = clean.get("mode_by_name") or {f"q{i}": ab for i, ab in enumerate(clean["mode"])}
+            print("  flutter mode vector (modal coordinates, unit norm): "
+                  + ", ".join(f"{k} {a:+.4f}{b:+.4f}i" for k, (a, b) in names.items()))
         if out["sensitivities"]:
             print("  sensitivities dU_cr/dp:")
             for k, v in out["sensitivities"].items():
-                print(f"    {k:32s} {v:+.6e}" if v is not None else f"    {k:32s} (non-finite)")
+                print(f"    {k:32s} {v:+.6e} {out['sensitivities_units'][k]}" if v is not None
+                      else f"    {k:32s} (non-finite)")
         elif "sensitivities_status" in out:
             print(f"  sensitivities: none (status {out['sensitivities_status']})")
         if args.plot and system is not None:

@@ -119,7 +119,11 @@ def _marginal(kind, p1, p2, flag, text, units):
             return rl.Weibull(p1, p2, units)
     except ValueError as e:
         raise CLIError(f"{flag} {text!r}: {e}") from None
-    raise CLIError(f"{flag} {text!r}: unknown distribution {kind!r}; valid: normal, lognormal, gumbel, weibull")
+    from ._parser import suggest
+
+    close = suggest(kind, ("normal", "lognormal", "gumbel", "weibull"))
+    hint = f" (did you mean {close!r}?)" if close else ""
+    raise CLIError(f"{flag} {text!r}: unknown distribution {kind!r}{hint}; valid: normal, lognormal, gumbel, weibull")
 
 
 def _section(case_arg):
@@ -137,7 +141,8 @@ def _from_table(name, t, file):
     where = f"{file}: [reliability.random.{name}]" if name else f"{file}: [reliability] wind"
     t = dict(t)
     kind = str(t.pop("distribution", "")).lower()
-    units = str(t.pop("units", "m/s" if not name else ""))
+    target = t.get("target")
+    units = str(t.pop("units", "m/s" if not name else target_unit(str(target or ""))))
     target = t.pop("target", None)
     keys = {"normal": ("mean", "std"), "lognormal": ("mean", "std"), "gumbel": ("mean", "std"),
             "weibull": ("scale", "shape")}
@@ -152,6 +157,22 @@ def _from_table(name, t, file):
     return _marginal(kind, float(t[a]), float(t[b]), where, f"{kind}:{t[a]},{t[b]}", units), target
 
 
+#: The unit of each target field of a flutter system (a random input's unit when none is given).
+TARGET_UNITS = {"frequency_hz": "Hz", "damping_ratio": "-", "B": "m", "rho": "kg/m³", "mass": "kg/m",
+                "inertia": "kg·m²/m"}
+
+
+def target_unit(target: str) -> str:
+    """The unit of the system field a ``target`` path names (``structure.frequency_hz[1]`` → Hz), or
+    ``"as the target"`` where the field's unit depends on the case (modal masses, matrices)."""
+    field = re.split(r"[.\[]", target.strip())
+    names = [f for f in field if f and not f[0].isdigit() and not f.endswith("]")]
+    for name in reversed(names):
+        if name in TARGET_UNITS:
+            return TARGET_UNITS[name]
+    return "as the target"
+
+
 def _inputs(args, case):
     from .. import reliability as rl
 
@@ -163,7 +184,8 @@ def _inputs(args, case):
             m = re.match(r"^\s*([A-Za-z_]\w*)\s*=\s*([^@]+)@(.+)$", spec)
             if m is None:
                 raise CLIError(f"--random {spec!r}: expected NAME=DIST:P1,P2@TARGET")
-            variables[m.group(1)] = parse_distribution(m.group(2), f"--random {m.group(1)}")
+            variables[m.group(1)] = parse_distribution(m.group(2), f"--random {m.group(1)}",
+                                                       target_unit(m.group(3)))
             targets[m.group(1)] = m.group(3).strip()
     elif "random" in sec:
         for name, t in sec["random"].items():
@@ -248,13 +270,14 @@ def run(args) -> int:
     out = {"case": case.name, "model": model_name or "flutter derivatives (p-k)", "variables": rv.describe(),
            "targets": targets,
            "form": {"beta": f.beta, "pf": f.pf, "converged": f.converged, "iterations": f.n_iter,
-                    "design_point": f.x_star, "importance": dict(zip(rv.names, map(float, f.importance)))}}
+                    "design_point": f.x_star, "importance": dict(zip(rv.names, map(float, f.importance)))},
+           "units": {name: getattr(m, "units", "") for name, m in zip(rv.names, rv.marginals)}}
     if not args.no_sorm:
         s = rl.sorm(ls, f)
         out["sorm"] = {"pf_breitung": s.pf_breitung, "beta_breitung": s.beta_breitung, "pf_tvedt": s.pf_tvedt,
                        "beta_tvedt": s.beta_tvedt, "curvatures": [float(k) for k in s.curvatures]}
     if samples:
-        mc = rl.monte_carlo(ls, samples, jax.random.PRNGKey(args.seed))
+        mc = rl.monte_carlo(ls, samples, jax.random.PRNGKey(args.seed), progress=not args.json)
         out["monte_carlo"] = {"pf": mc.pf, "beta": mc.beta, "ci95": list(mc.ci), "n": mc.n, "n_fail": mc.n_fail,
                               "n_undetermined": mc.n_undetermined, "pf_bounds": list(mc.pf_bounds),
                               "status_counts": mc.status_counts, "seconds": mc.seconds,
@@ -263,7 +286,8 @@ def run(args) -> int:
             _plot(mc, args.plot, case.name, args.u_max)
             out["plot"] = args.plot
     if args.is_samples:
-        is_ = rl.importance_sampling(ls, f.u_star, args.is_samples, jax.random.PRNGKey(args.seed + 1))
+        is_ = rl.importance_sampling(ls, f.u_star, args.is_samples, jax.random.PRNGKey(args.seed + 1),
+                                     progress=not args.json)
         out["importance_sampling"] = {"pf": is_.pf, "cov": is_.cov, "ci95": list(is_.ci), "n": is_.n,
                                       "n_undetermined": is_.n_undetermined}
     if args.json:
@@ -278,7 +302,9 @@ def run(args) -> int:
 
     print(f"FORM   beta = {f.beta:.4f}  P_f = {f.pf:.4e}  ({'converged' if f.converged else 'NOT converged'}, "
           f"{f.n_iter} iterations)")
-    print("       design point: " + ", ".join(f"{k} = {v:.5g}" for k, v in f.x_star.items()))
+    unit = dict(zip(rv.names, (getattr(m, "units", "") for m in rv.marginals)))
+    print("       design point: " + ", ".join(f"{k} = {v:.5g} {unit.get(k, '')}".rstrip()
+                                              for k, v in f.x_star.items()))
     print("       importance alpha^2: " + ", ".join(f"{k} {v:.3f}" for k, v in zip(rv.names, f.importance)))
     if "sorm" in out:
         s = out["sorm"]

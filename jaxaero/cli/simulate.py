@@ -2,9 +2,12 @@
 [--stability error|warn|off] [--max-record-mb MB] [--out result.csv] [--plot result.png] [--json]``: a
 coupled time-domain run of a case.
 
-Optionally writes the result CSV (columns ``t, eta_1 … eta_n, y, z, theta, D, L, M`` of node 0, or
-``--node``) and a figure, and prints a short summary (or one JSON object with ``--json``; its
-``status`` is the :class:`jaxaero._results.RESULTS` name, with ``status_code``).  ``--model`` takes any
+Optionally writes the result CSV (columns ``t [s], eta_1 … eta_n, y [m], z [m], theta [rad], D [N/m],
+L [N/m], M [N·m/m]`` of node 0, or ``--node``) and a figure, and prints a short summary (or one JSON
+object with ``--json``; its ``status`` is the :class:`jaxaero._results.RESULTS` name, with
+``status_code``).  The summary and the figure cover the DOFs the structure has (a z–θ section: z and θ,
+with L and M), each with its mean, σ about the mean and largest |value|; θ in degrees in the text and
+the figure, in radians in JSON (``units``) and CSV.  ``--model`` takes any
 name of the force-model registry (:func:`jaxaero.forces.registry.names`); per-speed models (CQS, MQS,
 MBM, CMBM) are built for the run's mean speed.  A run that did not complete (status diverged,
 nonfinite, or out_of_range — e.g. an angle of attack outside a table with ``extrapolation = "error"``)
@@ -36,7 +39,7 @@ import warnings
 import jax
 
 from ..forces import registry
-from ..io import result_summary, write_result_csv
+from ..io import result_summary, structure_dofs, write_result_csv
 from ..plotting import save_result_plot
 from ..simulate import MAX_STEPS, STABILITY_POLICIES, check_record_size, check_step_stability, record_bytes
 from ._common import (
@@ -112,7 +115,20 @@ def _run_length(case, args):
     return n, float(dt), int(save_every), note
 
 
-def _divergence_text(kind, rep):
+#: A growth rate whose e-folding time exceeds this many run durations is neutral stability (the system at
+#: its stability limit, e.g. at U_cr), not a divergence the run can show.
+NEUTRAL_EFOLDINGS = 100.0
+
+
+def _neutral(rep, duration) -> bool:
+    return duration is not None and rep.growth_rate * duration * NEUTRAL_EFOLDINGS < 1.0
+
+
+def _divergence_text(kind, rep, duration=None):
+    if kind == "physical" and _neutral(rep, duration):
+        return (f"neutrally stable: the linearised system is at its stability limit (growth rate "
+                f"{rep.growth_rate:.3g} 1/s, e-folding time {1 / rep.growth_rate:.3g} s, more than "
+                f"{NEUTRAL_EFOLDINGS:g} times the {duration:g} s run; e.g. U at U_cr)")
     if kind == "physical":
         return (f"physical: the linearised system is unstable (growth rate {rep.growth_rate:.4g} 1/s, "
                 f"e-folding time {1 / rep.growth_rate:.4g} s)")
@@ -170,8 +186,12 @@ def run(args) -> int:
         raise CLIError(f"--dt {dt:g}: {e}".replace(" (or stability='warn'/'off')", "") +
                        " (or --stability warn to run anyway)") from None
     if rep is not None and not rep.physically_stable:
-        print(f"jaxaero simulate: note: {_divergence_text('physical', rep)} at U = {U:g} m/s: a divergence of "
-              "this run is physical", file=sys.stderr)
+        if _neutral(rep, n_steps * dt):
+            print(f"jaxaero simulate: note: {_divergence_text('physical', rep, n_steps * dt)} at U = {U:g} m/s: "
+                  "oscillations neither grow nor decay measurably in this run", file=sys.stderr)
+        else:
+            print(f"jaxaero simulate: note: {_divergence_text('physical', rep)} at U = {U:g} m/s: a divergence of "
+                  "this run is physical", file=sys.stderr)
     t0 = time.perf_counter()
     try:
         result = case.run(model=model, U=U, duration=n_steps * dt, dt=dt, save_every=save_every,
@@ -186,6 +206,7 @@ def run(args) -> int:
         return EXIT_FAILED
     wall = time.perf_counter() - t0
     summary = result_summary(result, node=args.node)
+    dofs = structure_dofs(st)  # only the DOFs the structure has (a z–θ section: no y row, no D panel)
     ok = summary["status"] == "successful"  # on the host (no XLA program for the comparison)
     div_step = summary["diverged_step"]
     div_time = div_step * dt if div_step >= 0 else None
@@ -208,7 +229,8 @@ def run(args) -> int:
             raise CLIError(f"--out {args.out}: {e}") from None
     if args.plot:
         try:
-            save_result_plot(result, args.plot, title=f"{case.name}: {model_name}, U = {U:g} m/s")
+            save_result_plot(result, args.plot, title=f"{case.name}: {model_name}, U = {U:g} m/s", node=args.node,
+                             dofs=dofs)
         except (OSError, ValueError) as e:
             raise CLIError(f"--plot {args.plot}: {e}") from None
     if args.json:
@@ -221,8 +243,12 @@ def run(args) -> int:
             "diverged_step": div_step,
             "diverged_time": div_time,
             "divergence": divergence,
-            "rms": summary["rms"],
-            "max": summary["max"],
+            "dofs": list(dofs),
+            "rms": {k: summary["rms"][k] for k in dofs},
+            "mean": {k: summary["mean"][k] for k in dofs},
+            "std": {k: summary["std"][k] for k in dofs},
+            "max": {k: summary["max"][k] for k in dofs},
+            "units": {k: UNITS[k] for k in dofs},
             "node": args.node,
             "n_steps": n_steps,
             "dt": dt,
@@ -246,8 +272,10 @@ def run(args) -> int:
         if partial:
             print(f"  statistics over the {summary['n_valid']} samples before the divergence at t = {div_time:g} s "
                   "(the frozen tail is excluded)")
-        for k in ("y", "z", "theta"):
-            print(f"  {k:<5}  rms {summary['rms'][k]:.6g} {UNITS[k]:<3}  max |.| {summary['max'][k]:.6g} {UNITS[k]}")
+        for k in dofs:  # θ in degrees in the text (rad in JSON and CSV)
+            c, u = (180.0 / math.pi, "deg") if k == "theta" else (1.0, UNITS[k])
+            print(f"  {k:<5}  mean {c * summary['mean'][k]:.6g} {u:<3}  σ {c * summary['std'][k]:.6g} {u:<3}  "
+                  f"max |.| {c * summary['max'][k]:.6g} {u}")
         print(f"wall time: {wall:.2f} s")
         if args.out:
             print(f"wrote {args.out}")

@@ -173,6 +173,7 @@ from .results import (
     result_columns,
     result_summary,
     status_fields,
+    structure_dofs,
     write_result_csv,
 )
 from .save import save_case, write_toml
@@ -205,6 +206,7 @@ __all__ = [
     "write_result_csv",
     "read_result_csv",
     "result_summary",
+    "structure_dofs",
     "result_columns",
     "status_fields",
     "is_successful",
