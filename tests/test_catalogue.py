@@ -28,7 +28,7 @@ from jaxaero.cli.flutter import model_system
 from jaxaero.forces import registry
 from jaxaero.forces.base import AbstractLinearForceModel
 from jaxaero.forces.hysteresis import diana2010_demonstration
-from jaxaero.io import list_cases, load_case, save_case
+from jaxaero.io import list_cases, load_case, read_result_csv, save_case
 from jaxaero.simulate import simulate
 from jaxaero.wind import HarmonicWind
 
@@ -353,11 +353,64 @@ def test_d10_jump_from_the_cli_equals_the_notebook(tmp_path, capsys):
                      "--json"]) == 0
         out = json.loads(capsys.readouterr().out)
         assert out["model"] == "DIANA"
-        rows = [ln for ln in csv.read_text().splitlines() if not ln.startswith("#")]
-        col = rows[0].split(",").index("theta")
-        theta = np.array([float(r.split(",")[col]) for r in rows[1:]])
+        theta = read_result_csv(csv)["theta"]  # rad
         rms.append(np.degrees(theta[-600:]).std())
     ratio_cli = rms[1] / rms[0]
     assert ratio_cli == pytest.approx(ratio_notebook, rel=1e-9)
     assert ratio_cli == pytest.approx(12.4, abs=0.05)  # the notebook's committed number (12.4)
     assert 5.0 < ratio_cli < 20.0  # D10 Figs. 9 and 21: about 10×
+
+
+# ------------------------------------------------------------------------------------------------
+# Coming from wawi
+# ------------------------------------------------------------------------------------------------
+
+
+class _Trap:  # a pickle that leaves a marker file if anything ever unpickles it
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_import_wawi_folder_gives_the_same_structure_and_never_unpickles(tmp_path, capsys):
+    import pickle
+
+    # a wawi folder in its own layout: the IABSE 1.1c section as the wawi tests write it (two nodes 1 m apart,
+    # modes y, z, r_x; modal masses m and stiffnesses k; drag normalised by the depth D)
+    src = tmp_path / "wawi_model"
+    src.mkdir()
+    m, k = [22740.0, 22740.0, 2.47e6], [2427.4868409376295, 8977.39216323088, 7536093.564553846]
+    phi = np.zeros((12, 3))
+    for node in range(2):
+        phi[6 * node + 1, 0] = phi[6 * node + 2, 1] = phi[6 * node + 3, 2] = 1.0
+    (src / "modal.json").write_text(json.dumps({"local": False, "phi": {"full": phi.tolist()}, "m": m, "k": k,
+                                                "c": [0.0, 0.0, 0.0]}))
+    (src / "element.json").write_text(json.dumps({"element_matrix": [[1, 1, 2]],
+                                                  "node_matrix": [[1, 0.0, 0.0, 0.0], [2, 1.0, 0.0, 0.0]]}))
+    (src / "aero_sections.json").write_text(json.dumps({"girder0": {
+        "B": 31, "D": 4, "Cd": 0.59675, "dCd": 2.0925, "Cl": 0.067, "dCl": 4.37, "Cm": 0.028, "dCm": 1.17,
+        "elements": [1]}}))
+    marker = tmp_path / "UNPICKLED"
+    (src / "AD_funs.pkl").write_bytes(pickle.dumps(_Trap(marker)))
+    out = tmp_path / "case"
+    assert main(["import-wawi", str(src), str(out), "--name", "iabse11c"]) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert not marker.exists()  # the pickle was never loaded
+    text = (out / "iabse11c.toml").read_text()
+    assert "NOT loaded" in text and "AD_funs.pkl" in text
+    case = load_case(out / "iabse11c.toml")
+    # f = √(k/m)/2π (exact) — 0.0520, 0.1000, 0.2778 Hz, the IABSE 1.1 frequencies
+    np.testing.assert_allclose(np.asarray(case.structure.natural_frequencies_hz()),
+                               np.sqrt(np.array(k) / np.array(m)) / (2 * np.pi), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(case.structure.natural_frequencies_hz())[1:], [0.1, 0.278], rtol=2e-3)
+    np.testing.assert_array_equal(np.asarray(case.structure.modal_mass), m)
+    q = np.asarray(case.structure.node_displacements(jnp.array([0.0, 0.0, 1.0])))
+    np.testing.assert_array_equal(q, [[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])  # r_x → θ on both deck nodes
+    # drag re-normalised to B: C_D = Cd·D/B = 0.077 (IABSE 1.1c's drag coefficient on B)
+    C = np.asarray(case.static_coefficients(jnp.asarray(0.0)))
+    np.testing.assert_allclose(C, [0.59675 * 4 / 31, 0.067, 0.028], rtol=1e-12)
+    assert case.model_name == "LQS"
+    assert main(["import-wawi", str(tmp_path / "nope"), str(out)]) == 2
+    assert "not a folder" in capsys.readouterr().err

@@ -64,6 +64,7 @@ __all__ = ["main", "build_parser", "COMMANDS", "CLIError", "cache_directory", "r
 COMMANDS = {
     "cases": "cases",
     "models": "models",
+    "import-wawi": "import_wawi",
     "simulate": "simulate",
     "flutter": "flutter",
     "buffet": "buffet",
