@@ -63,6 +63,7 @@ nav:
       - Flutter-derivative conventions: concepts/flutter-derivatives.md
       - Force models and which to use: concepts/force-models.md
   - How-to:
+      - Case files, the model catalogue and round trips: howto/case-files.md
       - Bring your own FE modes: howto/fe-modes.md
       - Bring wind-tunnel flutter derivatives: howto/wind-tunnel-fds.md
       - Fit hysteresis loops: howto/hysteresis-loops.md

@@ -32,6 +32,8 @@ lazy function of the same name would be shadowed as soon as the submodule is imp
 _LAZY = {
     # case files (app layer, resolved only when read; see tests/test_layering.py, FACADE_APP_EXPORTS)
     "load_case": "jaxaero.io",
+    # the opt-in persistent compilation cache (the CLI's, for Python scripts)
+    "enable_cache": "jaxaero.xla_config",
     # structures
     "ModalStructure": "jaxaero.structure",
     "MatrixStructure": "jaxaero.structure",

@@ -40,7 +40,7 @@ from __future__ import annotations
 import os
 import shlex
 
-__all__ = ["CPU_FLAGS", "configure_cpu", "xla_flags_with", "backend_started"]
+__all__ = ["CPU_FLAGS", "configure_cpu", "xla_flags_with", "backend_started", "enable_cache", "default_cache_directory"]
 
 #: jaxaero's XLA:CPU flags (name → value), added by :func:`configure_cpu` (module docstring).
 CPU_FLAGS = {"xla_cpu_use_fusion_emitters": "false"}
@@ -95,3 +95,47 @@ def configure_cpu(*, strict: bool = True) -> str:
         return current
     os.environ["XLA_FLAGS"] = wanted
     return wanted
+
+
+def default_cache_directory():
+    """Where jaxaero keeps compiled programs: ``$JAXAERO_CACHE_DIR`` or ``$XDG_CACHE_HOME/jaxaero`` (default
+    ``~/.cache/jaxaero``), in a sub-directory per jax/jaxlib version (a program compiled by one version is never
+    offered to another)."""
+    import pathlib
+
+    import jax
+    import jaxlib
+
+    root = os.environ.get("JAXAERO_CACHE_DIR")
+    if not root:
+        xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        root = os.path.join(xdg, "jaxaero")
+    return pathlib.Path(root) / f"xla-jax{jax.__version__}-jaxlib{jaxlib.__version__}"
+
+
+def enable_cache(directory=None, *, min_compile_time_s: float = 0.0):
+    """Opt in to JAX's persistent compilation cache for this process, as the ``jaxaero`` command does: every
+    program compiled from now on (however quick to compile, by default) is written to ``directory``
+    (default :func:`default_cache_directory`) and a later process with the same program, shapes, options and
+    versions loads it instead of compiling — the first ``flutter_speed`` of a fresh Python process then costs
+    its run time, not its compile time.  A cache directory the user already gave JAX
+    (``JAX_COMPILATION_CACHE_DIR``) is kept unless ``directory`` is given.  Returns the directory, or None when
+    it cannot be created (a read-only home: no cache, no error).  ``import jaxaero`` never calls this."""
+    import pathlib
+
+    import jax
+
+    if not min_compile_time_s >= 0:
+        raise ValueError(f"enable_cache: min_compile_time_s = {min_compile_time_s!r}: must be >= 0 (s)")
+    if directory is None and jax.config.jax_compilation_cache_dir:
+        path = pathlib.Path(jax.config.jax_compilation_cache_dir)
+    else:
+        path = pathlib.Path(directory) if directory is not None else default_cache_directory()
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            return None
+        jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_time_s))
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return path

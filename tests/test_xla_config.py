@@ -97,3 +97,19 @@ def test_results_equal_those_under_xla_defaults_to_rounding():
         assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b)), key
     for key in ("U_cr", "f_cr"):
         assert abs(here[key] - there[key]) <= 1e-12 * abs(there[key]), key
+
+
+def test_enable_cache_keeps_the_programs_a_script_compiles(tmp_path):
+    # a fresh process opts in, compiles one program: its entry lands in the directory (JAX's own cache files)
+    code = ("import jax, jaxaero, pathlib, sys\n"
+            "d = jaxaero.enable_cache(sys.argv[1])\n"
+            "jax.jit(lambda x: x * 2.0 + 1.0)(3.0).block_until_ready()\n"
+            "print(str(d), len([p for p in pathlib.Path(d).rglob('*') if p.is_file()]))\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("JAX_COMPILATION_CACHE_DIR",)}
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "cache")], capture_output=True, text=True,
+                         env=env, timeout=120, check=True).stdout.split()
+    assert out[0] == str(tmp_path / "cache") and int(out[1]) >= 1
+    from jaxaero.xla_config import enable_cache
+
+    with pytest.raises(ValueError, match="min_compile_time_s = -1.0"):
+        enable_cache(tmp_path / "other", min_compile_time_s=-1.0)

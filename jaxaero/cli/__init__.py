@@ -101,15 +101,11 @@ def build_parser(commands=None) -> argparse.ArgumentParser:
 
 def cache_directory() -> pathlib.Path:
     """Where the CLI keeps compiled programs: ``$JAXAERO_CACHE_DIR`` or ``$XDG_CACHE_HOME/jaxaero``
-    (default ``~/.cache/jaxaero``), in a sub-directory per jax/jaxlib version."""
-    import jax
-    import jaxlib
+    (default ``~/.cache/jaxaero``), in a sub-directory per jax/jaxlib version
+    (:func:`jaxaero.xla_config.default_cache_directory`)."""
+    from ..xla_config import default_cache_directory
 
-    root = os.environ.get("JAXAERO_CACHE_DIR")
-    if not root:
-        xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-        root = os.path.join(xdg, "jaxaero")
-    return pathlib.Path(root) / f"xla-jax{jax.__version__}-jaxlib{jaxlib.__version__}"
+    return default_cache_directory()
 
 
 def _enable_compilation_cache(no_cache: bool) -> None:
