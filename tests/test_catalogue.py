@@ -414,3 +414,20 @@ def test_import_wawi_folder_gives_the_same_structure_and_never_unpickles(tmp_pat
     assert case.model_name == "LQS"
     assert main(["import-wawi", str(tmp_path / "nope"), str(out)]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+def test_skew_surfaces_from_polynomial_coefficients_equal_the_fit_from_points(all_data_dir, tmp_path):
+    # the surfaces fitted on load from the points, written as coefficient matrices, give the same model exactly
+    case = case_with(all_data_dir, "SKEW-3D")
+    polys = case.skew_coefficients.polynomials
+    names = ("Cx", "Cy", "Cz", "Crx", "Cry", "Crz")
+    block = "[aero.skew]\nkind = \"polynomial\"\n[aero.skew.coefficients]\n" + "".join(
+        f"{n} = {np.asarray(p.coefficients).tolist()!r}\n" for n, p in zip(names, polys))
+    text = ALL_DATA.replace('[aero.skew]\nkind = "points"\nfile = "skew.csv"\n', block).replace(
+        'name = "QS"', 'name = "SKEW-3D"\nbeta_rad = 0.5')
+    (tmp_path / "poly.toml").write_text(text)
+    again = load_case(tmp_path / "poly.toml")
+    assert leaves_equal(case.force_model(), again.force_model())
+    with pytest.raises(ValueError, match=r"\[aero.skew.coefficients\] Crz: missing"):
+        (tmp_path / "bad.toml").write_text(text.replace("Crz = ", "Crq = "))
+        load_case(tmp_path / "bad.toml")

@@ -7,6 +7,13 @@
     [aero.skew.degrees]                    # maximum degrees (n_β, n_θ) per coefficient (default C22's:
     Cx = [3, 3]                            # 3 for C_x, 4 for the other five)
 
+or the fitted polynomials themselves (e.g. from ``identification.polynomials.fit_bivariate``), exactly:
+
+    [aero.skew]
+    kind = "polynomial"
+    [aero.skew.coefficients]               # per coefficient: c[i][j] multiplies beta^i theta^j (rad)
+    Cx = [[0.0, …], …]                     # all six: Cx, Cy, Cz, Crx, Cry, Crz
+
 The polynomials are bivariate in (β, θ) on the quadrant β ∈ [0°, 90°] and extended to every yaw angle by
 the section's symmetry (C22 eqs. 14–18; :class:`jaxaero.aero.skew.PolynomialSkewCoefficients`).
 """
@@ -20,7 +27,7 @@ from .schema import Section, did_you_mean
 
 __all__ = ["load_skew", "SKEW_KINDS"]
 
-SKEW_KINDS = ("points",)
+SKEW_KINDS = ("points", "polynomial")
 
 
 def load_skew(file, base, table):
@@ -28,7 +35,9 @@ def load_skew(file, base, table):
     from identification.polynomials import COSTA2022_DEGREES, costa2022_constraints, fit_bivariate
 
     sec = Section(file, "aero.skew", table)
-    sec.string("kind", default="points", choices=SKEW_KINDS)
+    kind = sec.string("kind", default="points", choices=SKEW_KINDS)
+    if kind == "polynomial":
+        return _polynomials(file, sec, table)
     fname = sec.string("file")
     constraints = sec.string("constraints", default="costa2022", choices=("costa2022", "none"))
     degrees = dict(COSTA2022_DEGREES)
@@ -57,4 +66,32 @@ def load_skew(file, base, table):
         polys.append(fit.polynomial)
     if not all(np.all(np.isfinite(np.asarray(p.coefficients))) for p in polys if hasattr(p, "coefficients")):
         sec.fail("file", fname, "the polynomial fit is not finite (too few points for the degrees?)")
+    return PolynomialSkewCoefficients(polys)
+
+
+def _polynomials(file, sec, table):
+    from identification.polynomials import BivariatePolynomial
+
+    given = table.get("coefficients") if sec.has("coefficients") else None
+    sec.finish(" for kind = 'polynomial'")
+    if not isinstance(given, dict):
+        raise ValueError(f"{file}: [aero.skew.coefficients]: required table missing (one matrix per coefficient: "
+                         f"{', '.join(SKEW_COEFFICIENTS)})")
+    polys = []
+    for name in SKEW_COEFFICIENTS:
+        if name not in given:
+            raise ValueError(f"{file}: [aero.skew.coefficients] {name}: missing (give all six: "
+                             f"{', '.join(SKEW_COEFFICIENTS)})")
+        try:
+            c = np.asarray(given[name], dtype=float)
+        except (TypeError, ValueError):
+            c = np.asarray([np.nan])
+        if c.ndim != 2 or not np.all(np.isfinite(c)):
+            raise ValueError(f"{file}: [aero.skew.coefficients] {name} = {given[name]!r}: expected a finite matrix "
+                             "(n_beta + 1) × (n_theta + 1)")
+        polys.append(BivariatePolynomial(c))
+    unknown = sorted(set(given) - set(SKEW_COEFFICIENTS))
+    if unknown:
+        raise ValueError(f"{file}: [aero.skew.coefficients] {unknown[0]}: unknown coefficient"
+                         + did_you_mean(unknown[0], SKEW_COEFFICIENTS))
     return PolynomialSkewCoefficients(polys)
