@@ -42,6 +42,9 @@ class RESULTS(eqx.Enumeration):
         "already unstable at the lowest speed of the sweep (a mode with negative damping at U_min: a "
         "non-physical structure, e.g. negative damping, or U_min above the instability); no flutter speed"
     )
+    no_equilibrium = "no static equilibrium found at this mean speed (Newton failed, or the rest is not stationary)"
+    not_periodic = "the response is not periodic (quasi-periodic or chaotic), or the shooting residual stayed large"
+    period_doubling = "a Floquet multiplier left the unit circle through -1 (period-doubling bifurcation)"
 
 
 def status_code(item) -> np.ndarray | int:

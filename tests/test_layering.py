@@ -32,7 +32,7 @@ CORE = frozenset({
     "jaxaero.structure", "jaxaero.aero", "jaxaero.wind", "jaxaero.forces", "jaxaero.integrate",
     "jaxaero.simulate", "jaxaero.ensemble", "jaxaero.buffeting", "jaxaero.flutter", "jaxaero.experiments",
     "jaxaero.motion", "jaxaero.loops", "jaxaero.kinematics", "jaxaero.reliability", "jaxaero.design",
-    "jaxaero.linear_step", "jaxaero._batching", "jaxaero.xla_config",
+    "jaxaero.linear_step", "jaxaero._batching", "jaxaero.xla_config", "jaxaero.stability",
 })
 APP = frozenset({"jaxaero.io", "jaxaero.cli", "jaxaero.cases", "jaxaero.plotting"})
 IDENTIFICATION = "identification"

@@ -66,6 +66,7 @@ COMMANDS = {
     "flutter": "flutter",
     "buffet": "buffet",
     "reliability": "reliability",
+    "stability": "stability",
 }
 
 
