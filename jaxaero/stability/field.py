@@ -33,7 +33,7 @@ from ..wind.deterministic import SteadyWind
 __all__ = ["ACCELERATION_ITERATIONS", "VectorField", "state_size"]
 
 #: Fixed-point sweeps for the section accelerations of q̈-reading models (module docstring).
-ACCELERATION_ITERATIONS = 4
+ACCELERATION_ITERATIONS = 10
 
 
 class VectorField(eqx.Module):
