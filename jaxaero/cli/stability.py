@@ -100,7 +100,7 @@ def run(args) -> int:
     h_status = status_name(hopf.status)
     branch = None
     if hopf.status == RESULTS.successful:
-        scale = [0.01 if u == "rad" else 0.1 for _, u in dofs]
+        scale = [0.05 if u == "rad" else 0.5 for _, u in dofs]
         branch = continue_branch(st, model, hopf, n_points=args.n_points, amplitude_scale=scale,
                                  U_range=(0.5 * float(hopf.U), max(1.05 * max(speeds), 1.2 * float(hopf.U))),
                                  amplitude_max=[1.0 if u == "rad" else 50.0 for _, u in dofs])
