@@ -65,6 +65,7 @@ nav:
       - Run an ensemble on GPU or several hosts: howto/ensembles.md
       - Design TMDs and sections with exact gradients: howto/design.md
       - Probabilistic flutter (random inputs, P_f, β): howto/reliability.md
+      - Hopf points, limit cycles, triggering amplitude: howto/stability.md
   - Notebooks:
       - Reproductions and how they are checked: notebooks.md
       - Flutter sensitivities (IABSE 1.1a): notebooks/flutter_sensitivity.ipynb
