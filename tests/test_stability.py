@@ -22,6 +22,7 @@ from jaxaero.stability import (
     PolynomialTorsionalDamping,
     continue_branch,
     equilibrium,
+    fold_speed,
     hopf_speed,
     periodic_orbit,
     triggering_amplitude,
@@ -180,10 +181,8 @@ def test_subcritical_branch_fold_and_stability(subcritical):
     _, h, br = subcritical
     d3, d5 = 20.0, -2000.0
     assert br.criticality == "subcritical" and len(br.fold_speeds) == 1
-    # averaging: the fold is where the quadratic in V² has a double root, (3ν3/8)² = 4(5ν5/16)(μ/2)
-    U_fold = brentq(lambda U: (3 * coefficients(U, D1, d3, d5)[1] / 8) ** 2
-                    - 4 * (5 * coefficients(U, D1, d3, d5)[2] / 16) * coefficients(U, D1, d3, d5)[0] / 2, 1.0, U_H)
-    assert br.fold_speed == pytest.approx(U_fold, rel=1e-5)
+    # averaging: the fold is where the quadratic in V² has a double root (averaged_fold_speed)
+    assert br.fold_speed == pytest.approx(averaged_fold_speed(d3, d5), rel=1e-5)
     assert br.critical_speed == pytest.approx(br.fold_speed)
     # the small cycle (below the fold in amplitude) is unstable, the large one stable; both match averaging
     small = br.U < float(h.U)
@@ -221,3 +220,30 @@ def test_statuses_per_speed_under_vmap(supercritical):
     assert not ok[0] and ok[1]
     assert float(orbits.amplitude[1, 0]) == pytest.approx(averaged_amplitudes(float(Us[1]), -20.0, 0.0)[0],
                                                         rel=1e-3)
+
+
+def averaged_fold_speed(d3, d5):
+    """The fold of the averaging equation: its quadratic in V² has a double root,
+    (3ν3/8)² = 4 (5ν5/16)(μ/2) (RK4's numerical damping included as in averaged_amplitudes)."""
+    def disc(U):
+        mu, n3, n5 = coefficients(U, D1, d3, d5)
+        mu -= 2 * OMEGA * rk4_damping_ratio(2 * math.pi / STEPS_PER_PERIOD)
+        return (3 * n3 / 8) ** 2 - 4 * (5 * n5 / 16) * mu / 2
+    return brentq(disc, 1.0, U_H)
+
+
+def test_fold_speed_derivative_vs_central_differences(subcritical):
+    m, h, br = subcritical
+    assert float(fold_speed(STRUCTURE, m, br)) == pytest.approx(br.fold_speed, rel=1e-10)
+    g = jax.grad(lambda d5: fold_speed(STRUCTURE, PolynomialTorsionalDamping(B, RHO, D1, 20.0, d5), br))(-2000.0)
+
+    def fold(d5):
+        mm = PolynomialTorsionalDamping(B, RHO, D1, 20.0, d5)
+        return continue_branch(STRUCTURE, mm, hopf_speed(STRUCTURE, mm, 30.0), n_points=12,
+                               amplitude_scale=0.01).fold_speed
+
+    eps = 5.0  # 0.25 % of d5: the central difference's truncation error ~ (eps/d5)² ≈ 6e-6
+    assert float(g) == pytest.approx((fold(-2000.0 + eps) - fold(-2000.0 - eps)) / (2 * eps), rel=2e-5)
+    # averaging: the same derivative of its fold speed, to the order the theory holds
+    da = (averaged_fold_speed(20.0, -2000.0 + eps) - averaged_fold_speed(20.0, -2000.0 - eps)) / (2 * eps)
+    assert float(g) == pytest.approx(da, rel=1e-3)

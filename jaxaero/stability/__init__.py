@@ -16,7 +16,7 @@ Modules, along the concepts:
 Float64 is required (tests, CLI and notebooks enable x64; this package does not flip the config).
 """
 
-from .continuation import Branch, continue_branch, fold_speeds
+from .continuation import Branch, continue_branch, fold_speed, fold_speeds
 from .equilibrium import Equilibrium, equilibrium, jacobian, rightmost_pair
 from .field import VectorField, state_size
 from .hopf import HopfPoint, growth_sweep, hopf_speed
@@ -44,6 +44,7 @@ __all__ = [
     "equilibrium",
     "floquet_multipliers",
     "flow_map",
+    "fold_speed",
     "fold_speeds",
     "growth_sweep",
     "half_peak_to_peak",

@@ -27,6 +27,7 @@ from __future__ import annotations
 import functools
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -36,7 +37,7 @@ from .field import VectorField
 from .hopf import HopfPoint
 from .orbits import STEPS_PER_PERIOD, flow_map, orbit_summary, state_scales
 
-__all__ = ["Branch", "continue_branch", "fold_speeds"]
+__all__ = ["Branch", "continue_branch", "fold_speed", "fold_speeds"]
 
 
 class Branch(eqx.Module):
@@ -62,6 +63,9 @@ class Branch(eqx.Module):
     fold_speeds: tuple
     criticality: str
     stop: str
+    fold_points: tuple = ()  # (Z at the refined fold, index of the pinned component) per fold
+    scale: np.ndarray | None = None  # the state scales a·s of Z (module docstring)
+    settings: dict = eqx.field(static=True, default_factory=dict)  # n_steps, tolerances of the corrector
 
     @property
     def fold_speed(self) -> float:
@@ -198,9 +202,13 @@ def continue_branch(structure, model, hopf: HopfPoint, *, n_points: int = 40, ds
     amps = np.array([np.asarray(o.amplitude) for _, o, _ in pts]).reshape(len(pts), n)
     rel = np.max(amps / np.asarray(a)[None, :], axis=1) if len(pts) else np.zeros(0)
     folds = fold_speeds(Us, rel)
+    fold_points = ()
     if refine_folds:
-        folds = [_refine_fold(structure, model, scale, TH, UH, [z for z, _, _ in pts], Us, k, kw)
-                 for k in range(1, len(Us) - 1) if (Us[k] - Us[k - 1]) * (Us[k + 1] - Us[k]) < 0] or folds
+        refined = [_refine_fold(structure, model, scale, TH, UH, [z for z, _, _ in pts], Us, k, kw)
+                   for k in range(1, len(Us) - 1) if (Us[k] - Us[k - 1]) * (Us[k + 1] - Us[k]) < 0]
+        if refined:
+            folds = [u for u, _ in refined]
+            fold_points = tuple(fp for _, fp in refined)
     if len(pts) and pts[0][2] == "successful":
         crit = "supercritical" if Us[0] > UH else "subcritical"
     else:
@@ -211,6 +219,7 @@ def continue_branch(structure, model, hopf: HopfPoint, *, n_points: int = 40, ds
         multipliers=np.array([np.asarray(o.multipliers) for _, o, _ in pts]).reshape(len(pts), nx),
         x0=np.array([np.asarray(o.x0) for _, o, _ in pts]).reshape(len(pts), nx),
         hopf_speed=UH, hopf_omega=wH, fold_speeds=tuple(folds), criticality=crit, stop=stop,
+        fold_points=fold_points, scale=np.asarray(scale), settings=dict(kw, TH=TH),
     )
 
 
@@ -244,4 +253,35 @@ def _refine_fold(structure, model, scale, TH, UH, zs, Us, k, kw, n_iter: int = 6
         P[worst], V[worst], Z[worst] = p_star, u, z
         if np.ptp(P) < 1e-10 * max(1.0, max(abs(x) for x in P)):
             break
-    return float(max(V) if sign > 0 else min(V))
+    j = int(np.argmax(sign * np.array(V)))
+    return float(V[j]), (np.asarray(Z[j]), i)
+
+
+def fold_speed(structure, model, branch: Branch, which: int = 0):
+    """The fold speed (m/s) of fold ``which`` of ``branch`` as a differentiable function of the structure's
+    and the model's arrays.  At a fold U(p) is extremal in the branch parameter p (the pinned component
+    of :func:`_refine_fold`), so dU_fold/dθ = ∂U/∂θ at fixed p (the envelope theorem): the orbit at the
+    refined fold is solved again by Newton with p held, and its U carries implicit-function derivatives
+    (``jax.grad`` works; the value equals ``branch.fold_speeds[which]``)."""
+    if not branch.fold_points:
+        raise ValueError("fold_speed: the branch has no refined fold (subcritical branch with refine_folds=True)")
+    z, i = branch.fold_points[which]
+    kw = dict(branch.settings)
+    TH = kw.pop("TH")
+    kw.pop("divergence_limit", None)
+    UH = branch.hopf_speed
+    e = jnp.zeros(z.shape[0]).at[i].set(1.0)
+    return _fold_solve(structure, model, jnp.asarray(branch.scale), TH, UH, jnp.asarray(z), e, **kw)
+
+
+@functools.partial(eqx.filter_jit)
+def _fold_solve(structure, model, scale, TH, UH, z_p, e, *, n_steps, max_steps, rtol, atol):
+    nx = z_p.shape[0] - 2
+    ng = jax.lax.stop_gradient((structure, model))
+    x_p = z_p[:nx] * scale
+    f_p = VectorField(ng[0], ng[1], z_p[nx + 1] * UH)(x_p) / scale
+    f_p = f_p / jnp.maximum(jnp.linalg.norm(f_p), 1e-300)
+    args = (structure, model, scale, TH, UH, x_p, f_p, e, z_p)
+    fn = functools.partial(_residual, n_steps=n_steps)
+    sol = newton_root(fn, z_p, args, rtol=rtol, atol=atol, max_steps=max_steps)
+    return sol.value[nx + 1] * UH
