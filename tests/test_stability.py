@@ -24,11 +24,12 @@ from jaxaero.stability import (
     equilibrium,
     fold_speed,
     hopf_speed,
+    orbit_from_run,
     periodic_orbit,
     triggering_amplitude,
 )
 from jaxaero.stability.orbits import STEPS_PER_PERIOD
-from jaxaero.structure import section_model
+from jaxaero.structure import ModalStructure, section_model
 from jaxaero.wind.deterministic import SteadyWind
 
 # A 1-DOF torsional section (per unit length): I θ̈ + c_s θ̇ + k θ = M with the polynomial damping moment
@@ -247,3 +248,24 @@ def test_fold_speed_derivative_vs_central_differences(subcritical):
     # averaging: the same derivative of its fold speed, to the order the theory holds
     da = (averaged_fold_speed(20.0, -2000.0 + eps) - averaged_fold_speed(20.0, -2000.0 - eps)) / (2 * eps)
     assert float(g) == pytest.approx(da, rel=1e-3)
+
+
+def test_orbit_from_a_run_periodic_and_quasi_periodic():
+    # two uncoupled torsional modes (one per node) at 0.5 Hz and 0.5·φ Hz (golden ratio: incommensurate)
+    # under the same moment; mode i has its Hopf point at U_H·f_i/f_1 (c_s ∝ ω)
+    phi = np.zeros((2, 3, 2))
+    phi[0, 2, 0] = phi[1, 2, 1] = 1.0
+    st = ModalStructure([I_T, I_T], [F_HZ, F_HZ * (1 + 5**0.5) / 2], ZETA, phi, weights=[1.0, 1.0])
+    m = PolynomialTorsionalDamping(B, RHO, D1, -20.0)
+    # 1.3 U_H: only mode 1 is unstable, the run settles on its cycle (mode 2 decays) -> a periodic orbit of
+    # the averaging amplitude; 2.1 U_H: both modes sit on their own cycles, a two-frequency torus ->
+    # not_periodic (never a wrong orbit)
+    out = {}
+    for U in (1.3 * U_H, 2.1 * U_H):
+        r = simulate(st, m, SteadyWind(U), dt=0.02, n_steps=30000, eta0=jnp.array([0.003, 0.003]))
+        out[U] = orbit_from_run(st, m, U, r)
+    periodic, torus = out[1.3 * U_H], out[2.1 * U_H]
+    assert periodic.status == RESULTS.successful and bool(periodic.stable)
+    assert float(periodic.amplitude[0]) == pytest.approx(averaged_amplitudes(1.3 * U_H, -20.0, 0.0)[0], rel=1e-4)
+    assert abs(float(periodic.amplitude[1])) < 1e-8 and abs(complex(periodic.trivial) - 1) < 1e-8
+    assert torus.status == RESULTS.not_periodic

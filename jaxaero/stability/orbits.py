@@ -44,7 +44,7 @@ from .._roots import newton_root
 from .field import VectorField
 
 __all__ = ["PeriodicOrbit", "STEPS_PER_PERIOD", "flow_map", "floquet_multipliers", "half_peak_to_peak",
-           "periodic_orbit", "state_scales", "trajectory"]
+           "orbit_from_run", "periodic_orbit", "state_scales", "trajectory"]
 
 #: RK4 steps per period of the flow map (static).
 STEPS_PER_PERIOD = 200
@@ -192,3 +192,58 @@ def _periodic_orbit(structure, model, U, x0, T0, omega_ref, *, n_steps, max_step
     res = jnp.max(jnp.abs(fn(jax.lax.stop_gradient(sol.value), jax.lax.stop_gradient(args))))
     return orbit_summary(structure, model, U, sol.value[:-1], sol.value[-1], sol.status, sol.n_steps,
                          n_steps=n_steps, divergence_limit=divergence_limit, residual=res, tol=1e3 * atol)
+
+
+def orbit_from_run(structure, model, U, result, *, period_tolerance: float = 1e-2, n_periods: int = 6,
+                   **kwargs) -> PeriodicOrbit:
+    """A periodic orbit started from the end of a time-domain run (``result`` of
+    :func:`jaxaero.simulate.simulate` at steady speed ``U``, saved at every step or close to it).
+
+    The late record is tested for periodicity first: the mode with the largest late variance, its
+    upward crossings of its mean over the last ``n_periods`` periods (linear interpolation in time) give
+    the periods; if fewer than three crossings are found, the periods spread by more than
+    ``period_tolerance`` (relative), or the state one period before the end differs from the end state
+    by more than ``period_tolerance`` × the amplitude, the response is **not periodic** (a decaying
+    transient, a quasi-periodic torus, a chaotic response) and the returned orbit has status
+    ``not_periodic`` (x0 = the end state, period = the mean crossing interval, amplitude NaN).  Otherwise
+    :func:`periodic_orbit` shoots from the end state (flat (η, η̇, s) of ``final_*``) with the estimated
+    period.  Concrete inputs (host-side), one run at a time; ``kwargs`` go to :func:`periodic_orbit`.
+    """
+    import numpy as np
+    from jax.flatten_util import ravel_pytree
+
+    n = structure.n_modes
+    t = np.asarray(result.t)
+    eta = np.asarray(result.eta)
+    nv = int(result.n_valid)
+    t, eta = t[:nv], eta[:nv]
+    x_end = ravel_pytree((result.final_eta, result.final_eta_dot, result.final_state))[0]
+    x_end = jnp.asarray(x_end, dtype=float)
+
+    def not_periodic(T):
+        nx = x_end.shape[0]
+        nan = jnp.full(n, jnp.nan)
+        return PeriodicOrbit(jnp.asarray(U, dtype=float), x_end, jnp.asarray(T, dtype=float), nan,
+                             jnp.full(nx, jnp.nan + 0j), jnp.asarray(jnp.nan + 0j), jnp.asarray(False),
+                             RESULTS.not_periodic, jnp.asarray(0))
+
+    half = eta[len(eta) // 2:]
+    k = int(np.argmax(np.var(half, axis=0)))
+    y = half[:, k] - half[:, k].mean()
+    th = t[len(eta) // 2:]
+    up = np.nonzero((y[:-1] < 0) & (y[1:] >= 0))[0]
+    cross = th[up] - y[up] * (th[up + 1] - th[up]) / (y[up + 1] - y[up])
+    if cross.size < 3:
+        return not_periodic(np.nan)
+    cross = cross[-(n_periods + 1):]
+    periods = np.diff(cross)
+    T = float(periods.mean())
+    if np.ptp(periods) > period_tolerance * T:
+        return not_periodic(T)
+    dt = float(t[1] - t[0])
+    j = int(round(T / dt))
+    amp = 0.5 * np.ptp(y[-max(j, 1):]) if j < len(y) else 0.0
+    if j >= len(eta) or amp <= 0 or np.max(np.abs(eta[-1] - eta[-1 - j])) > period_tolerance * amp * 2 + \
+            abs(T / dt - j) * dt * np.max(np.abs(np.asarray(result.eta_dot)[nv - 1])):
+        return not_periodic(T)
+    return periodic_orbit(structure, model, U, x_end, T, **kwargs)
