@@ -269,3 +269,46 @@ def test_orbit_from_a_run_periodic_and_quasi_periodic():
     assert float(periodic.amplitude[0]) == pytest.approx(averaged_amplitudes(1.3 * U_H, -20.0, 0.0)[0], rel=1e-4)
     assert abs(float(periodic.amplitude[1])) < 1e-8 and abs(complex(periodic.trivial) - 1) < 1e-8
     assert torus.status == RESULTS.not_periodic
+
+
+class _StaticMoment(PolynomialTorsionalDamping.__mro__[1]):
+    """M = ½ρU²B² (c0 + a θ): a constant moment and a torsional aerodynamic stiffness (a > 0: softening)."""
+
+    B: float
+    rho: float
+    c0: float
+    a: float
+    uses_acceleration = False
+
+    def forces(self, state, t, kin, wind):
+        m = 0.5 * self.rho * wind.U**2 * self.B**2 * (self.c0 + self.a * kin.q[..., 2])
+        z = jnp.zeros_like(m)
+        return jnp.stack([z, z, m], axis=-1)
+
+
+def test_equilibrium_closed_form_and_no_equilibrium():
+    k = I_T * OMEGA**2
+    model = _StaticMoment(B, RHO, 0.01, 0.5)
+    # k θ = q (c0 + a θ), q = ½ρU²B²: θ_s = q c0 / (k − q a); torsional frequency² (k − q a)/I
+    U = 20.0
+    q = 0.5 * RHO * U**2 * B**2
+    eq = equilibrium(STRUCTURE, model, U)
+    assert eq.status == RESULTS.successful
+    assert float(eq.eta[0]) == pytest.approx(q * 0.01 / (k - q * 0.5), rel=1e-10)
+    assert complex(eq.rightmost).imag == pytest.approx(math.sqrt((k - q * 0.5) / I_T - (C_S / (2 * I_T)) ** 2),
+                                                      rel=1e-10)
+    # at the static divergence speed q a = k the moment's stiffness cancels the structure's: k θ = q c0 + k θ
+    # has no solution (in floating point Newton runs off to |θ| ~ 1e15 rad) -> no_equilibrium, per speed
+    # under vmap (the first speed is fine)
+    U_div = math.sqrt(k / (0.5 * RHO * B**2 * 0.5))
+    eqs = jax.vmap(lambda u: equilibrium(STRUCTURE, model, u))(jnp.array([U, U_div]))
+    assert list(np.asarray(eqs.status == RESULTS.no_equilibrium)) == [False, True]
+
+
+def test_hopf_statuses_under_vmap():
+    # d1 = 0.5: U_H = 7.45 m/s; d1 = 0.05: U_H = 74.5 m/s, beyond U_max = 30 -> no_instability
+    hs = jax.vmap(lambda d1: hopf_speed(STRUCTURE, PolynomialTorsionalDamping(B, RHO, d1, -20.0), 30.0))(
+        jnp.array([0.5, 0.05]))
+    assert list(np.asarray(hs.status == RESULTS.successful)) == [True, False]
+    assert bool(jnp.all((hs.status == RESULTS.no_instability) == jnp.array([False, True])))
+    assert float(hs.U[0]) == pytest.approx(U_H, rel=1e-10) and np.isnan(float(hs.U[1]))

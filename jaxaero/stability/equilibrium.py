@@ -87,10 +87,13 @@ def rightmost_pair(eigenvalues):
 
 
 def equilibrium(structure, model, U, *, eta0=None, max_steps: int = 50, rtol: float = 1e-12, atol: float = 1e-13,
-                throw: bool = False) -> Equilibrium:
+                divergence_limit=(50.0, 1.0), throw: bool = False) -> Equilibrium:
     """Static equilibrium at mean speed ``U`` (m/s) and its eigenvalues (module docstring).
 
-    ``eta0``: Newton start (default η = 0, the unloaded deck).  Derivatives of ``eta``/``eigenvalues``
+    ``eta0``: Newton start (default η = 0, the unloaded deck).  A root whose section displacements exceed
+    ``divergence_limit`` (translation m, rotation rad; as in :func:`jaxaero.simulate.simulate`) is no
+    equilibrium of the deck (e.g. past static divergence, where Newton runs off to a huge twist).
+    Derivatives of ``eta``/``eigenvalues``
     with respect to U, the structure's and the model's arrays come from the implicit function theorem.
     Works under ``jit``/``vmap`` (batched U gives one status per speed); ``throw=True`` raises on failure.
     """
@@ -106,8 +109,12 @@ def equilibrium(structure, model, U, *, eta0=None, max_steps: int = 50, rtol: fl
     scale = jnp.max(jnp.abs(lam)) * jnp.maximum(jnp.max(jnp.abs(x)), 1.0)
     stationary = jnp.max(jnp.abs(f(x))) <= STATIONARY_TOLERANCE * jnp.maximum(scale, 1e-300)
     finite = jnp.all(jnp.isfinite(J)) & jnp.all(jnp.isfinite(x))
+    q = structure.node_displacements(sol.value)
+    lim = jnp.array([divergence_limit[0], divergence_limit[0], divergence_limit[1]], dtype=q.dtype)
+    beyond = ~jnp.all(jnp.abs(q) <= jnp.broadcast_to(lim, q.shape))
     status = first_failure(
         (~finite, RESULTS.nonfinite),
+        (beyond, RESULTS.no_equilibrium),
         (sol.status != RESULTS.successful, RESULTS.no_equilibrium),
         (~stationary, RESULTS.no_equilibrium),
     )
