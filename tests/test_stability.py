@@ -21,6 +21,7 @@ from jaxaero.simulate import simulate
 from jaxaero.stability import (
     PolynomialTorsionalDamping,
     continue_branch,
+    continue_orbit,
     equilibrium,
     fold_speed,
     hopf_speed,
@@ -312,3 +313,15 @@ def test_hopf_statuses_under_vmap():
     assert list(np.asarray(hs.status == RESULTS.successful)) == [True, False]
     assert bool(jnp.all((hs.status == RESULTS.no_instability) == jnp.array([False, True])))
     assert float(hs.U[0]) == pytest.approx(U_H, rel=1e-10) and np.isnan(float(hs.U[1]))
+
+
+def test_branch_from_a_known_orbit_finds_the_same_fold(subcritical):
+    m, h, br = subcritical
+    # the stable large cycle between fold and Hopf speed, followed down in U: the branch turns at the
+    # same fold (refined by shooting) and comes back as the unstable cycle
+    U = 0.5 * (br.fold_speed + float(h.U))
+    big = periodic_orbit(STRUCTURE, m, U, jnp.array([averaged_amplitudes(U, 20.0, -2000.0)[1], 0.0]), 2.0)
+    assert big.status == RESULTS.successful and bool(big.stable)
+    b2 = continue_orbit(STRUCTURE, m, big, direction=-1, n_points=8, amplitude_scale=0.01)
+    assert len(b2.fold_speeds) == 1 and b2.fold_speed == pytest.approx(br.fold_speed, rel=1e-7)
+    assert bool(b2.stable[0]) and not bool(b2.stable[-1]) and b2.U[-1] > b2.fold_speed

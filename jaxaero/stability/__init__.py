@@ -9,14 +9,15 @@ Modules, along the concepts:
 * :mod:`.equilibrium` — :func:`equilibrium` (static state, exact Jacobian, eigenvalues, rightmost pair);
 * :mod:`.hopf` — :func:`hopf_speed` (bordered Newton, implicit derivatives);
 * :mod:`.orbits` — :func:`periodic_orbit` (shooting on the RK4 flow map), Floquet multipliers, amplitudes;
-* :mod:`.continuation` — :func:`continue_branch` (pseudo-arclength from the Hopf point, folds);
+* :mod:`.continuation` — :func:`continue_branch` (pseudo-arclength from the Hopf point, folds) and
+  :func:`continue_orbit` (from a known orbit, e.g. of a time-domain run);
 * :mod:`.triggering` — :func:`triggering_amplitude` (bisection on time-domain runs);
 * :mod:`.toy` — :class:`PolynomialTorsionalDamping`, a model with closed-form (averaging) answers.
 
 Float64 is required (tests, CLI and notebooks enable x64; this package does not flip the config).
 """
 
-from .continuation import Branch, continue_branch, fold_speed, fold_speeds
+from .continuation import Branch, continue_branch, continue_orbit, fold_speed, fold_speeds
 from .equilibrium import Equilibrium, equilibrium, jacobian, rightmost_pair
 from .field import VectorField, state_size
 from .hopf import HopfPoint, growth_sweep, hopf_speed
@@ -42,6 +43,7 @@ __all__ = [
     "TriggeringResult",
     "VectorField",
     "continue_branch",
+    "continue_orbit",
     "equilibrium",
     "floquet_multipliers",
     "flow_map",

@@ -37,7 +37,7 @@ from .field import VectorField
 from .hopf import HopfPoint
 from .orbits import STEPS_PER_PERIOD, flow_map, orbit_summary, state_scales
 
-__all__ = ["Branch", "continue_branch", "fold_speed", "fold_speeds"]
+__all__ = ["Branch", "continue_branch", "continue_orbit", "fold_speed", "fold_speeds"]
 
 
 class Branch(eqx.Module):
@@ -75,7 +75,7 @@ class Branch(eqx.Module):
     @property
     def critical_speed(self) -> float:
         """The engineer's critical speed: the fold speed of a subcritical branch, else the Hopf speed."""
-        if self.criticality == "subcritical" and self.fold_speeds:
+        if self.criticality == "subcritical" and self.fold_speeds:  # (NaN Hopf speed: branch from an orbit)
             return min(self.fold_speed, self.hopf_speed)
         return self.hopf_speed
 
@@ -94,8 +94,15 @@ def _residual(z, args, *, n_steps):
     return jnp.concatenate([r, phase[None], arc[None]])
 
 
-@functools.partial(eqx.filter_jit)
-def _corrector(structure, model, scale, TH, UH, z_p, tau, *, n_steps, max_steps, rtol, atol, divergence_limit):
+def _corrector(structure, model, scale, TH, UH, z_p, tau, **kw):
+    """One corrector solve from the predicted point ``z_p`` (T and U scales as arrays: one compilation
+    serves every branch of the same shapes)."""
+    return _corrector_jit(structure, model, scale, jnp.asarray(TH, dtype=float), jnp.asarray(UH, dtype=float), z_p,
+                          tau, **kw)
+
+
+@eqx.filter_jit
+def _corrector_jit(structure, model, scale, TH, UH, z_p, tau, *, n_steps, max_steps, rtol, atol, divergence_limit):
     nx = z_p.shape[0] - 2
     x_p, U_p = z_p[:nx] * scale, z_p[nx + 1] * UH
     f_p = VectorField(structure, model, U_p)(x_p) / scale
@@ -166,7 +173,50 @@ def continue_branch(structure, model, hopf: HopfPoint, *, n_points: int = 40, ds
     zH = jnp.concatenate([hopf.x / scale, jnp.array([1.0, 1.0])])
     v = jnp.real(hopf.mode) / scale
     tau = jnp.concatenate([v / jnp.linalg.norm(v), jnp.zeros(2)])
-    z_prev, z_cur = None, zH
+    return _trace(structure, model, zH, tau, scale, TH, UH, a, (lo, hi), amp_max, kw, n_points=n_points, ds=ds,
+                  ds_min=ds_min, ds_max=ds_max, refine_folds=refine_folds, hopf=(UH, wH))
+
+
+def continue_orbit(structure, model, orbit, *, direction: int = 1, n_points: int = 40, ds: float = 0.05,
+                   ds_min: float = 1e-4, ds_max: float = 0.25, amplitude_scale=0.05, U_range=None,
+                   amplitude_max=None, n_steps: int = STEPS_PER_PERIOD, max_steps: int = 12,
+                   rtol: float = 1e-10, atol: float = 1e-10, divergence_limit=(50.0, 1.0),
+                   refine_folds: bool = True) -> Branch:
+    """The limit-cycle branch through a known orbit (a :class:`.orbits.PeriodicOrbit`, e.g. from
+    :func:`.orbits.orbit_from_run` of a time-domain run): cycles that are not born at a Hopf point
+    (amplitude-driven instabilities).  The first step changes U alone (``direction`` +1: up, −1: down),
+    then pseudo-arclength as in :func:`continue_branch` (same arguments; U and T are scaled by the orbit's;
+    default ``U_range`` 0.5–2 × its U).  ``hopf_speed`` of the result is NaN and ``criticality``
+    ``"unknown"``; folds are found and refined the same way."""
+    if not bool(orbit.status == RESULTS.successful):
+        raise ValueError(f"continue_orbit: the orbit has status {status_name(orbit.status)!r}; nothing to follow")
+    if direction not in (1, -1):
+        raise ValueError(f"continue_orbit: direction must be +1 or -1, got {direction!r}")
+    n = structure.n_modes
+    nx = orbit.x0.shape[0]
+    U0, T0 = float(orbit.U), float(orbit.period)
+    a = jnp.broadcast_to(jnp.asarray(amplitude_scale, dtype=float), (n,))
+    if not bool(jnp.all(a > 0)):
+        raise ValueError(f"continue_orbit: amplitude_scale must be > 0 (units of eta), got {amplitude_scale!r}")
+    scale = state_scales(structure, model, 2 * np.pi / T0) * jnp.concatenate([a, a, jnp.ones(nx - 2 * n)])
+    lo, hi = (0.5 * U0, 2.0 * U0) if U_range is None else (float(U_range[0]), float(U_range[1]))
+    amp_max = 20 * np.asarray(a) if amplitude_max is None else np.broadcast_to(np.asarray(amplitude_max, float), (n,))
+    kw = dict(n_steps=n_steps, max_steps=max_steps, rtol=rtol, atol=atol,
+              divergence_limit=tuple(float(v) for v in divergence_limit))
+    z0 = jnp.concatenate([orbit.x0 / scale, jnp.array([1.0, 1.0])])
+    tau = jnp.zeros(nx + 2).at[nx + 1].set(float(direction))
+    return _trace(structure, model, z0, tau, scale, T0, U0, a, (lo, hi), amp_max, kw, n_points=n_points, ds=ds,
+                  ds_min=ds_min, ds_max=ds_max, refine_folds=refine_folds, hopf=None)
+
+
+def _trace(structure, model, z_start, tau, scale, TH, UH, a, U_range, amp_max, kw, *, n_points, ds, ds_min, ds_max,
+           refine_folds, hopf):
+    """The continuation loop shared by :func:`continue_branch` and :func:`continue_orbit` (module
+    docstring); ``hopf`` = (U_H, ω_H) or None."""
+    n = structure.n_modes
+    nx = z_start.shape[0] - 2
+    lo, hi = U_range
+    z_prev, z_cur = None, z_start
     pts = []
     step = float(ds)
     stop = "n_points"
@@ -209,17 +259,18 @@ def continue_branch(structure, model, hopf: HopfPoint, *, n_points: int = 40, ds
         if refined:
             folds = [u for u, _ in refined]
             fold_points = tuple(fp for _, fp in refined)
-    if len(pts) and pts[0][2] == "successful":
+    if hopf is not None and len(pts) and pts[0][2] == "successful":
         crit = "supercritical" if Us[0] > UH else "subcritical"
     else:
         crit = "unknown"
+    UHb, wHb = hopf if hopf is not None else (float("nan"), float("nan"))
     return Branch(
         U=Us, amplitude=amps, period=np.array([float(o.period) for _, o, _ in pts]),
         stable=np.array([bool(o.stable) for _, o, _ in pts], dtype=bool), status=np.array([nm for *_, nm in pts]),
         multipliers=np.array([np.asarray(o.multipliers) for _, o, _ in pts]).reshape(len(pts), nx),
         x0=np.array([np.asarray(o.x0) for _, o, _ in pts]).reshape(len(pts), nx),
-        hopf_speed=UH, hopf_omega=wH, fold_speeds=tuple(folds), criticality=crit, stop=stop,
-        fold_points=fold_points, scale=np.asarray(scale), settings=dict(kw, TH=TH),
+        hopf_speed=UHb, hopf_omega=wHb, fold_speeds=tuple(folds), criticality=crit, stop=stop,
+        fold_points=fold_points, scale=np.asarray(scale), settings=dict(kw, TH=TH, UH=UH),
     )
 
 
@@ -267,11 +318,11 @@ def fold_speed(structure, model, branch: Branch, which: int = 0):
         raise ValueError("fold_speed: the branch has no refined fold (subcritical branch with refine_folds=True)")
     z, i = branch.fold_points[which]
     kw = dict(branch.settings)
-    TH = kw.pop("TH")
+    TH, UH = kw.pop("TH"), kw.pop("UH")
     kw.pop("divergence_limit", None)
-    UH = branch.hopf_speed
     e = jnp.zeros(z.shape[0]).at[i].set(1.0)
-    return _fold_solve(structure, model, jnp.asarray(branch.scale), TH, UH, jnp.asarray(z), e, **kw)
+    return _fold_solve(structure, model, jnp.asarray(branch.scale), jnp.asarray(TH, dtype=float),
+                       jnp.asarray(UH, dtype=float), jnp.asarray(z), e, **kw)
 
 
 @functools.partial(eqx.filter_jit)
