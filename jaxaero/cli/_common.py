@@ -53,7 +53,8 @@ EXIT_ANSWER, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
 
 #: Status names that are an answer (exit 0): :class:`jaxaero._results.RESULTS` names, and ``estimate``
 #: (Selberg's formula in ``jaxaero flutter``).
-ANSWER_STATUSES = frozenset({"successful", "no_instability", "static_divergence", "unstable", "estimate"})
+ANSWER_STATUSES = frozenset({"successful", "no_instability", "static_divergence", "unstable", "estimate",
+                             "no_equilibrium", "not_periodic", "period_doubling"})  # last three: jaxaero.stability
 #: Status names where the numerics did not deliver the answer (exit 1).
 FAILED_STATUSES = frozenset({"diverged", "nonfinite", "out_of_range", "not_converged", "k_out_of_range",
                              "unstable_at_u_min"})
