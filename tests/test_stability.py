@@ -293,16 +293,15 @@ def test_equilibrium_closed_form_and_no_equilibrium():
     # k θ = q (c0 + a θ), q = ½ρU²B²: θ_s = q c0 / (k − q a); torsional frequency² (k − q a)/I
     U = 20.0
     q = 0.5 * RHO * U**2 * B**2
-    eq = equilibrium(STRUCTURE, model, U)
-    assert eq.status == RESULTS.successful
-    assert float(eq.eta[0]) == pytest.approx(q * 0.01 / (k - q * 0.5), rel=1e-10)
-    assert complex(eq.rightmost).imag == pytest.approx(math.sqrt((k - q * 0.5) / I_T - (C_S / (2 * I_T)) ** 2),
-                                                      rel=1e-10)
     # at the static divergence speed q a = k the moment's stiffness cancels the structure's: k θ = q c0 + k θ
     # has no solution (in floating point Newton runs off to |θ| ~ 1e15 rad) -> no_equilibrium, per speed
     # under vmap (the first speed is fine)
     U_div = math.sqrt(k / (0.5 * RHO * B**2 * 0.5))
     eqs = jax.vmap(lambda u: equilibrium(STRUCTURE, model, u))(jnp.array([U, U_div]))
+    assert float(eqs.eta[0, 0]) == pytest.approx(q * 0.01 / (k - q * 0.5), rel=1e-10)
+    assert complex(eqs.rightmost[0]).imag == pytest.approx(
+        math.sqrt((k - q * 0.5) / I_T - (C_S / (2 * I_T)) ** 2), rel=1e-10)
+    assert list(np.asarray(eqs.status == RESULTS.successful)) == [True, False]
     assert list(np.asarray(eqs.status == RESULTS.no_equilibrium)) == [False, True]
 
 
