@@ -84,6 +84,7 @@ nav:
       - Force models: api/forces.md
       - Simulation, ensembles, XLA settings: api/simulate.md
       - Flutter: api/flutter.md
+      - Nonlinear stability: api/stability.md
       - Frequency-domain buffeting: api/buffeting.md
       - Reliability and design: api/reliability.md
       - Identification: api/identification.md
