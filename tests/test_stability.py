@@ -5,6 +5,7 @@ state-space realisation, first-order averaging of a Rayleigh/Van der Pol-type os
 
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -120,6 +121,10 @@ def test_toy_hopf_speed_and_its_derivative(supercritical):
           - hopf_speed(STRUCTURE, PolynomialTorsionalDamping(B, RHO, D1 - eps, -20.0), 30.0).U) / (2 * eps)
     assert float(g) == pytest.approx(-U_H / D1, rel=1e-8)
     assert float(g) == pytest.approx(float(cd), rel=1e-6)
+    # a structural parameter: U_H ∝ c_s ∝ ζ, so dU_H/dζ = U_H/ζ
+    gz = jax.grad(lambda z: hopf_speed(eqx.tree_at(lambda st: st.damping_ratio, STRUCTURE, z), m, 30.0).U)(
+        jnp.array([ZETA]))
+    assert float(gz[0]) == pytest.approx(U_H / ZETA, rel=1e-8)
 
 
 def test_limit_cycle_by_shooting_vs_averaging_and_floquet():
