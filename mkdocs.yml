@@ -77,6 +77,7 @@ nav:
       - C22 skew winds: notebooks/costa2022_skew_winds.ipynb
       - Identification through the simulator: notebooks/identification_through_the_simulator.ipynb
       - Probabilistic flutter and design: notebooks/probabilistic_flutter_and_design.ipynb
+      - Nonlinear stability: notebooks/nonlinear_stability.ipynb
   - API reference:
       - Conventions, structure, kinematics: api/core.md
       - Aerodynamic data: api/aero.md
