@@ -227,6 +227,9 @@ def test_statuses_per_speed_under_vmap(supercritical):
     assert not ok[0] and ok[1]
     assert float(orbits.amplitude[1, 0]) == pytest.approx(averaged_amplitudes(float(Us[1]), -20.0, 0.0)[0],
                                                         rel=1e-3)
+    # a cycle whose twist exceeds the divergence limit (here 0.1 deg) is reported as diverged, not as a cycle
+    big = periodic_orbit(STRUCTURE, m, Us[1], x0, 2.0, divergence_limit=(50.0, math.radians(0.1)))
+    assert big.status == RESULTS.diverged
 
 
 def averaged_fold_speed(d3, d5):
