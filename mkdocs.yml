@@ -70,6 +70,7 @@ nav:
       - Run an ensemble on GPU or several hosts: howto/ensembles.md
       - Design TMDs and sections with exact gradients: howto/design.md
       - Probabilistic flutter (random inputs, P_f, β): howto/reliability.md
+      - Hopf points, limit cycles, triggering amplitude: howto/stability.md
   - Reference values and sources: reference-values.md
   - Notebooks:
       - Reproductions and how they are checked: notebooks.md
@@ -82,6 +83,7 @@ nav:
       - C22 skew winds: notebooks/costa2022_skew_winds.ipynb
       - Identification through the simulator: notebooks/identification_through_the_simulator.ipynb
       - Probabilistic flutter and design: notebooks/probabilistic_flutter_and_design.ipynb
+      - Nonlinear stability: notebooks/nonlinear_stability.ipynb
   - API reference:
       - Conventions, structure, kinematics: api/core.md
       - Aerodynamic data: api/aero.md
@@ -89,6 +91,7 @@ nav:
       - Force models: api/forces.md
       - Simulation, ensembles, XLA settings: api/simulate.md
       - Flutter: api/flutter.md
+      - Nonlinear stability: api/stability.md
       - Frequency-domain buffeting: api/buffeting.md
       - Reliability and design: api/reliability.md
       - Identification: api/identification.md

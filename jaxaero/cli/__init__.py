@@ -69,6 +69,7 @@ COMMANDS = {
     "flutter": "flutter",
     "buffet": "buffet",
     "reliability": "reliability",
+    "stability": "stability",
 }
 
 
