@@ -431,3 +431,11 @@ def test_skew_surfaces_from_polynomial_coefficients_equal_the_fit_from_points(al
     with pytest.raises(ValueError, match=r"\[aero.skew.coefficients\] Crz: missing"):
         (tmp_path / "bad.toml").write_text(text.replace("Crz = ", "Crq = "))
         load_case(tmp_path / "bad.toml")
+
+
+def test_with_mode_equals_the_case_file_option():
+    # DianaHysteresis.with_mode rebuilds the model (mode is static): the same leaves as mode set in the file
+    sharp = load_case("diana2010-section").force_model()
+    smooth = load_case("diana2010-section", ["model.mode=smooth", "model.sharpness=20.0"]).force_model()
+    assert smooth.mode == "smooth" and leaves_equal(sharp.with_mode("smooth", 20.0), smooth)
+    assert leaves_equal(smooth.with_mode("sharp", 10.0), sharp)

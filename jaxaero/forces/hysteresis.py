@@ -290,11 +290,13 @@ class DianaHysteresis(AbstractForceModel):
     # -- variants ----------------------------------------------------------------------------------
 
     def with_mode(self, mode: str, sharpness=None) -> "DianaHysteresis":
-        new = eqx.tree_at(lambda m: m.mode, self, mode)
-        if sharpness is not None:
-            new = eqx.tree_at(lambda m: m.sharpness, new, jnp.asarray(sharpness, dtype=float))
-        new.__check_init__()
-        return new
+        """The same model with the element in ``mode`` ("sharp" or "smooth") and, optionally, another
+        ``sharpness`` (``mode`` is a static field, so the model is rebuilt rather than edited in place)."""
+        return DianaHysteresis(
+            self.static, self.B, beta=self.beta, psi_threshold=self.psi_threshold,
+            element_damping=self.element_damping, sharpness=self.sharpness if sharpness is None else sharpness,
+            rho=self.rho, alpha0=self.alpha0, psi_ref=self.psi_ref, b_star=self.b_star, mode=mode,
+            psi_width=self.psi_width, rate_width=self.rate_width)
 
     def without_element(self) -> "DianaHysteresis":
         """The polynomial model alone (D10 Fig. 20a): c_j = 0."""
