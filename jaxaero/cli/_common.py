@@ -38,6 +38,9 @@ __all__ = [
     "check_positive",
     "check_nonnegative",
     "check_positive_int",
+    "check_size",
+    "MAX_SWEEP",
+    "MAX_SAMPLES",
     "check_output_path",
     "check_plot_path",
     "finite_or_none",
@@ -119,6 +122,22 @@ def check_positive_int(flag: str, value) -> int | None:
         return None
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise CLIError(f"{flag} {value!r}: must be an integer >= 1")
+    return value
+
+
+#: Largest speeds of a seeding sweep (``--n-sweep``): the sweep is compiled as one program whose size
+#: grows with it, so a typing slip (``--n-sweep 100000000``) is refused instead of hanging the compiler.
+MAX_SWEEP = 10_000
+#: Largest sample count of ``--samples``/``--is-samples`` (reliability; buffet has its own memory guard).
+MAX_SAMPLES = 10_000_000
+
+
+def check_size(flag: str, value, lo: int, hi: int, what: str = "") -> int | None:
+    """``value`` (None passes) an integer in [lo, hi] (a size flag, checked before anything is compiled)."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise CLIError(f"{flag} {value!r}: must be an integer in [{lo}, {hi}]" + (f" ({what})" if what else ""))
     return value
 
 

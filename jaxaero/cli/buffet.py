@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import json
 import math
-import pathlib
 
 import equinox as eqx
 import numpy as np
@@ -62,7 +61,7 @@ from ..forces.base import AbstractLinearForceModel
 from ..io import load_case, per_speed
 from ..io.turbulence import COMPONENTS, SPECTRUM_KINDS, ComponentSpec, TurbulenceSpec
 from ..wind import SpectralRepresentation
-from ._common import CLIError, exit_code
+from ._common import CLIError, check_output_path, check_plot_path, exit_code
 
 __all__ = ["add_subparser", "run", "FMAX_FACTOR", "DEFAULT_MC_SAMPLES"]
 
@@ -118,12 +117,37 @@ def add_subparser(subparsers):
 # ------------------------------------------------------------------------------------------------
 
 
-def _check_output_path(flag, path):
-    if path is None:
-        return
-    parent = pathlib.Path(path).resolve().parent
-    if not parent.is_dir():
-        raise CLIError(f"{flag} {path}: the directory {str(parent)!r} does not exist")
+#: Largest ``--samples`` (Monte Carlo members per speed), checked before anything is compiled.
+MAX_MC_SAMPLES = 1_000_000
+#: Members the ensemble runs at once (:func:`jaxaero.ensemble.run_ensemble`'s default ``chunk_size``).
+_MC_CHUNK = 64
+
+
+def _check_mc_length(args):
+    """The Monte Carlo record length before anything is built (issue #30: a ``--duration`` that cannot fit
+    in memory is refused naming the flags, not a ``RESOURCE_EXHAUSTED`` traceback from XLA)."""
+    from ..simulate import MAX_STEPS
+
+    n_steps = (args.duration + args.transient) / args.dt
+    if n_steps > MAX_STEPS:
+        raise CLIError(f"--duration {args.duration:g} s + --transient {args.transient:g} s at --dt {args.dt:g} s = "
+                       f"{n_steps:.3g} steps, more than the {MAX_STEPS} steps of one run")
+
+
+def _check_mc_memory(st, samples, n_speeds, n_steps, n_active):
+    """Refuse a Monte Carlo batch whose simulated wind (one chunk of members, 2 n_steps + 1 samples at dt/2,
+    complex spectra) cannot fit in memory (:func:`jaxaero.simulate.check_record_size`)."""
+    from ..simulate import check_record_size, record_bytes
+
+    batch = min(samples * n_speeds, _MC_CHUNK)
+    wind = batch * (2 * n_steps + 1) * st.n_nodes * max(n_active, 1) * 16
+    try:
+        check_record_size(wind + record_bytes(st, n_steps, 1, batch), None,
+                          what=f"the Monte Carlo wind and states ({batch} members at once, {n_steps} steps of "
+                               f"{st.n_nodes} node(s))",
+                          hint="; shorten --duration, raise --dt or lower --samples")
+    except ValueError as e:
+        raise CLIError(str(e)) from None
 
 
 def _turbulence(case, args, n_nodes) -> TurbulenceSpec:
@@ -207,6 +231,8 @@ def run(args) -> int:
     samples = args.samples if args.samples is not None else (DEFAULT_MC_SAMPLES if args.monte_carlo else 0)
     if samples < 0:
         raise CLIError(f"--samples must be >= 0, got {samples}")
+    if samples > MAX_MC_SAMPLES:
+        raise CLIError(f"--samples {samples}: more than {MAX_MC_SAMPLES} Monte Carlo members per speed")
     for flag, v in (("--dt", args.dt), ("--duration", args.duration)):
         if not (math.isfinite(v) and v > 0):
             raise CLIError(f"{flag} {v!r}: must be finite and > 0 (s)")
@@ -214,12 +240,10 @@ def run(args) -> int:
         raise CLIError(f"--transient {args.transient!r}: must be finite and >= 0 (s)")
     if args.fmax is not None and not (math.isfinite(args.fmax) and args.fmax > 0):
         raise CLIError(f"--fmax {args.fmax!r}: must be finite and > 0 (Hz)")
-    _check_output_path("--out", args.out)
-    _check_output_path("--plot", args.plot)
-    if args.plot is not None:
-        from ..plotting import require_matplotlib
-
-        require_matplotlib()
+    check_output_path("--out", args.out)
+    check_plot_path("--plot", args.plot)
+    if samples:
+        _check_mc_length(args)
 
     case = load_case(args.case)
     st = case.structure
@@ -237,8 +261,15 @@ def run(args) -> int:
     models = [case.force_model(args.model, U=u) for u in speeds] if by_speed else [case.force_model(args.model)]
     model_at = (lambda i: models[i]) if by_speed else (lambda i: models[0])
     spec, coh = turb.spectrum(), turb.coherence()
-    f_nat = float(np.max(np.asarray(_natural_frequencies_hz(st))))
+    f_all = np.asarray(_natural_frequencies_hz(st), dtype=float)
+    f_nat = float(np.max(f_all))
     f_max = FMAX_FACTOR * f_nat if args.fmax is None else float(args.fmax)
+    if args.fmax is not None and f_max <= f_nat:  # issue #30 item 2: the integral would miss a resonance
+        missed = ", ".join(f"{case.modes[i] if i < len(case.modes) else i + 1} {f_all[i]:.4g} Hz"
+                           for i in np.flatnonzero(f_all >= f_max))
+        raise CLIError(f"--fmax {args.fmax:g} Hz: not above every natural frequency (the response integral would "
+                       f"miss the resonance of {missed}); give --fmax above {f_nat:.4g} Hz (default "
+                       f"{FMAX_FACTOR:g} x the highest natural frequency = {FMAX_FACTOR * f_nat:.4g} Hz)")
     dt = float(args.dt)
     if samples and f_max > 1.0 / dt * (1 - 1e-12):
         raise CLIError(f"--fmax {f_max:g} Hz exceeds the Nyquist frequency 1/dt = {1 / dt:g} Hz of the simulated "
@@ -357,6 +388,7 @@ def _monte_carlo(st, models, by_speed, speeds, spec, coh, x, turb, samples, args
     nper = min(4096, 2 * ((n_steps - n_disc) // 4))
     if nper < 2:
         raise CLIError(f"--duration {args.duration:g} s at --dt {dt:g} s gives fewer than 4 samples for statistics")
+    _check_mc_memory(st, samples, 1 if by_speed else len(speeds), n_steps, len(turb.active))
     coords = np.asarray(x) if st.n_nodes > 1 else [0.0]
     gen = SpectralRepresentation(spec, coh, coords, dt=dt / 2, n_samples=2 * n_steps + 1, f_max=f_max,
                                  components=turb.active)

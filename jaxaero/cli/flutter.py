@@ -56,7 +56,7 @@ from ..forces.base import AbstractLinearForceModel
 from ..io import load_case
 from ..plotting import plot_flutter_diagram, save_figure
 from . import _aot
-from ._common import CLIError, exit_code
+from ._common import MAX_SWEEP, CLIError, check_plot_path, check_size, exit_code
 
 __all__ = ["METHODS", "add_subparser", "model_system", "run"]
 
@@ -162,6 +162,12 @@ def _check_flags(args):
         raise CLIError(f"--u-max must be a finite speed > 0 (m/s), got {args.u_max!r}")
     if args.n_sweep < 2:
         raise CLIError(f"--n-sweep must be an integer >= 2 (speeds in the seeding sweep), got {args.n_sweep}")
+    check_size("--n-sweep", args.n_sweep, 2, MAX_SWEEP, "speeds in the seeding sweep")
+    if args.speeds is not None:
+        bad = [u for u in args.speeds if not (math.isfinite(u) and u > 0)]
+        if bad:
+            raise CLIError(f"--speeds {bad[0]!r}: every speed must be finite and > 0 (m/s)")
+    check_plot_path("--plot", args.plot)
     if args.sensitivities and args.method in ("mbm", "cmbm", "selberg"):
         raise CLIError(f"--sensitivities: dU_cr/dp needs the differentiable flutter root (--method pk, state-space "
                        f"or rfa), not --method {args.method}")

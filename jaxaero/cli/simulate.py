@@ -96,7 +96,15 @@ def _run_length(case, args):
     if not math.isfinite(ratio) or ratio > MAX_STEPS:
         raise CLIError(f"{dur_flag} {duration:g} s / {dt_flag} {dt:g} s = {ratio:.3g} steps, more than the "
                        f"{MAX_STEPS} steps of one run: raise the step or shorten the run")
+    if ratio < 1 - 1e-9:  # issue #30 item 1: a run shorter than one step is not a run of that duration
+        raise CLIError(f"{dur_flag} {duration:g} s: shorter than one step ({dt_flag} {dt:g} s): give a duration "
+                       "of at least one step, or a smaller step")
     n = max(1, int(round(ratio)))
+    if abs(n * float(dt) - float(duration)) > 1e-9 * max(float(duration), float(dt)):
+        rounded = (f"{dur_flag} {duration:g} s is not a whole number of steps of {dt:g} s: running {n} steps "
+                   f"({n * float(dt):g} s)")
+    else:
+        rounded = None
     note = None
     if n % save_every:
         if save_every > n:
@@ -106,6 +114,8 @@ def _run_length(case, args):
         note = (f"{se_flag} {save_every} does not divide the {n} steps of the run: running {m} steps "
                 f"({m * dt:g} s instead of {n * dt:g} s)")
         n = m
+    if rounded is not None:
+        note = rounded if note is None else f"{rounded}; {note}"
     return n, float(dt), int(save_every), note
 
 

@@ -148,11 +148,11 @@ class _QuasiSteadyFamily(AbstractForceModel):
             arm = jnp.broadcast_to(self.aero_centre * self.B, W.shape)  # scalar or per force (3,) -> (..., 3)
             W = W - kin.qdot[..., 1][..., None] + arm * kin.qdot[..., 2][..., None]
             theta = kin.q[..., 2]
-        gust = 1 + 2 * u_eff / U
         q = 0.5 * self.rho * U**2 * self.B
-        D = q * (cD * gust + dD * theta + (dD - cL) * W[..., 0] / U)
-        L = q * (cL * gust + dL * theta + (dL + cD) * W[..., 1] / U)
-        M = q * self.B * (cM * gust + dM * theta + dM * W[..., 2] / U)
+        qU = 0.5 * self.rho * U * self.B  # q / U without the division: still air (U = 0) gives 0, not NaN
+        D = q * (cD + dD * theta) + qU * (2 * cD * u_eff + (dD - cL) * W[..., 0])
+        L = q * (cL + dL * theta) + qU * (2 * cL * u_eff + (dL + cD) * W[..., 1])
+        M = self.B * (q * (cM + dM * theta) + qU * (2 * cM * u_eff + dM * W[..., 2]))
         return jnp.stack([D, L, M], axis=-1)
 
     def _linear_state_space(self, U, moving: bool) -> SectionStateSpace:
@@ -165,14 +165,15 @@ class _QuasiSteadyFamily(AbstractForceModel):
         dC = self.coefficients.derivative(self.alpha0)
         r = jnp.stack([jnp.ones_like(self.B), jnp.ones_like(self.B), self.B])
         q = 0.5 * self.rho * U**2 * self.B
+        qU = 0.5 * self.rho * U * self.B  # q / U, finite in still air
         a = jnp.stack([dC[0] - C[1], dC[1] + C[0], dC[2]])
         z = jnp.zeros(3, dtype=jnp.result_type(q, C))
-        Bw = jnp.stack([2 * q * r * C / U, z, q * r * a / U], axis=-1)
+        Bw = jnp.stack([2 * qU * r * C, z, qU * r * a], axis=-1)
         n = self._phase_lag()
-        Bwd = jnp.zeros((3, 3), z.dtype) if n is None else jnp.stack([z, z, q * r * a * n / U], axis=-1)
+        Bwd = jnp.zeros((3, 3), z.dtype) if n is None else jnp.stack([z, z, qU * r * a * n], axis=-1)
         if moving:
             K = jnp.stack([z, z, q * r * dC], axis=-1)
-            Cm = jnp.stack([-2 * q * r * C / U, -q * r * a / U, q * r * a * self.aero_centre * self.B / U], axis=-1)
+            Cm = jnp.stack([-2 * qU * r * C, -qU * r * a, qU * r * a * self.aero_centre * self.B], axis=-1)
         else:
             K = Cm = jnp.zeros((3, 3), z.dtype)
         return SectionStateSpace(q * r * C, K, Cm, buffeting=Bw, buffeting_rate=Bwd)

@@ -38,6 +38,7 @@ from ..structure import (
     typical_section,
 )
 from .case import LU_DEFAULT_LAGS, Case, SimulationSpec, WindSpec
+from .paths import read_toml, resolve_data_file
 from .schema import (
     FD_KINDS,
     STATIC_KINDS,
@@ -107,8 +108,7 @@ def load_case(name_or_path) -> Case:
 def _load_file(path: pathlib.Path) -> Case:
     file = path.name
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+        data = read_toml(path, file)
     except tomllib.TOMLDecodeError as e:
         raise ValueError(f"{file}: invalid TOML: {e}") from None
     except UnicodeDecodeError as e:  # UTF-16, Latin-1 or binary files (issue #15)
@@ -351,6 +351,7 @@ def _load_structure(file, base, table):
             st = wrap(file, "structure", ModalStructure, mm, freq, zeta, shapes.T[None], weights=[span])
             return st, _StructureInfo(kind, names, ea)
         fname = sec.string("mode_shapes_file")
+        fname = resolve_data_file(base, fname, f"{file} [structure] mode_shapes_file")
         shapes, x = _sparse_shapes(file, base, fname, n, names)
         mm = _modal_masses(sec, file, n, shapes, trapezoid_weights(x))
         sec.finish(ctx)
@@ -440,6 +441,7 @@ def _load_static(file, base, table, st_info, B):
     axis = _reference_axis(sec, st_info, B, "static coefficients")
     if kind == "table":
         fname = sec.string("file")
+        fname = resolve_data_file(base, fname, f"{file} [aero.static] file")
         extrap = sec.string("extrapolation", default="error", choices=EXTRAPOLATION_POLICIES)
         bc = sec.string("bc_type", default="not-a-knot", choices=SPLINE_BC_TYPES)
         sec.finish(ctx)
@@ -500,6 +502,7 @@ def _load_fd(file, base, table, ctx: _FDContext):
         return _shifted(FlatPlateDerivatives(), axis.shift)
     axis = _reference_axis(sec, ctx.st_info, ctx.B, "flutter derivatives")
     fname = sec.string("file")
+    fname = resolve_data_file(base, fname, f"{file} [{name}] file")
     convention = sec.string("convention", choices=FD_CONVENTIONS)
     x_kind = sec.string("x", default="vstar" if convention == "zasso" else "K", choices=("K", "vstar"))
     extrap = sec.string("extrapolation", default="error", choices=FD_EXTRAPOLATION_POLICIES)
@@ -570,6 +573,7 @@ def _load_wind(file, base, table):
         return WindSpec("harmonic", U, frequency_hz=t(f), u_amplitude=t(u_amp), w_amplitude=t(w_amp),
                         w_angle_deg=t(w_ang), u_phase_deg=t(u_ph), w_phase_deg=t(w_ph))
     fname = sec.string("file")
+    fname = resolve_data_file(base, fname, f"{file} [wind] file")
     sec.finish(ctx)
     origin = f"from {file} [wind] file"
     where = label(base / fname, origin)

@@ -62,6 +62,7 @@ from ..aero.admittance import TabulatedAdmittance
 from ..buffeting import ADMITTANCE_NAMES, TabulatedAdmittanceModel, admittance_from_name
 from ..wind import DavenportCoherence, ExponentialCoherence, KaimalSpectrum, N400Spectrum, VonKarmanSpectrum
 from ..wind.spectra import ComponentSpectra
+from .paths import resolve_data_file
 from .schema import Section, wrap
 
 __all__ = [
@@ -273,6 +274,7 @@ def load_admittance(file, base, table) -> AdmittanceSpec:
         label = kind if kind == "unit" else f"{kind} on {rows}"
         return AdmittanceSpec(kind, adm, (), label)
     fname = sec.string("file")
+    fname = resolve_data_file(base, fname, f"{file} [aero.admittance] file")
     x = sec.string("x", choices=("K", "fhat", "k"))
     convention = sec.string("convention", choices=("amplitude", "squared"))
     td = sec.string("time_dependence", choices=("exp(+iwt)", "exp(-iwt)")) if convention == "amplitude" else None
@@ -329,7 +331,7 @@ def node_coordinates(base, table) -> np.ndarray | None:
     ``x`` column, already validated by the structure loader), else None."""
     if not isinstance(table, dict) or table.get("kind") != "modal" or "mode_shapes_file" not in table:
         return None
-    path = base / table["mode_shapes_file"]
+    path = resolve_data_file(base, table["mode_shapes_file"], "[structure] mode_shapes_file")
     with open(path, newline="", encoding="utf-8") as fh:
         header = next(r for r in csv.reader(fh) if r and r[0].strip() and not r[0].strip().startswith("#"))
     cols = [h.strip() for h in header]
