@@ -48,7 +48,15 @@ import re
 
 import tomllib
 
-from ._common import CLIError, check_plot_path, check_positive, check_positive_int
+from ._common import (
+    MAX_SAMPLES,
+    MAX_SWEEP,
+    CLIError,
+    check_plot_path,
+    check_positive,
+    check_positive_int,
+    check_size,
+)
 
 __all__ = ["add_subparser", "parse_distribution", "run"]
 
@@ -110,15 +118,37 @@ def _marginal(kind, p1, p2, flag, text, units):
     raise CLIError(f"{flag} {text!r}: unknown distribution {kind!r}; valid: normal, lognormal, gumbel, weibull")
 
 
+#: Keys of a case file's ``[reliability]`` table.
+SECTION_KEYS = ("wind", "samples", "correlation", "random")
+#: Keys of ``[reliability] wind`` given as a return value.
+RETURN_WIND_KEYS = ("U_return", "T_return", "cov", "years")
+
+
 def _section(case_arg):
-    """The [reliability] table of a case file (embedded cases have none)."""
+    """The [reliability] table of a case file (embedded cases have none); unknown keys are errors."""
     import pathlib
+
+    from ..io.paths import read_toml
+    from ..io.schema import did_you_mean
 
     p = pathlib.Path(case_arg)
     if not p.is_file():
         return {}
-    with open(p, "rb") as fh:
-        return tomllib.load(fh).get("reliability", {})
+    try:
+        sec = read_toml(p, p.name).get("reliability", {})
+    except tomllib.TOMLDecodeError as e:
+        raise CLIError(f"{p.name}: invalid TOML: {e}") from None
+    if not isinstance(sec, dict):
+        raise CLIError(f"{p.name}: [reliability]: must be a table")
+    for k in sec:
+        if k not in SECTION_KEYS:
+            raise CLIError(f"{p.name}: [reliability] {k}: unknown key; valid: {', '.join(SECTION_KEYS)}"
+                           + did_you_mean(k, SECTION_KEYS))
+    if "samples" in sec:
+        v = sec["samples"]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise CLIError(f"{p.name}: [reliability] samples = {v!r}: must be an integer >= 0")
+    return sec
 
 
 def _from_table(name, t, file):
@@ -151,29 +181,49 @@ def _inputs(args, case):
             m = re.match(r"^\s*([A-Za-z_]\w*)\s*=\s*([^@]+)@(.+)$", spec)
             if m is None:
                 raise CLIError(f"--random {spec!r}: expected NAME=DIST:P1,P2@TARGET")
-            variables[m.group(1)] = parse_distribution(m.group(2), f"--random {m.group(1)}")
-            targets[m.group(1)] = m.group(3).strip()
+            name, target = m.group(1), m.group(3).strip()
+            if name in variables:  # issue #30 item 4: never drop one silently
+                raise CLIError(f"--random {spec!r}: the name {name!r} is given twice (--random "
+                               f"{name}=…@{targets[name]}); every random input needs its own name")
+            _check_target(targets, name, target, f"--random {spec!r}")
+            variables[name] = parse_distribution(m.group(2), f"--random {name}")
+            targets[name] = target
     elif "random" in sec:
         for name, t in sec["random"].items():
             marg, target = _from_table(name, t, file)
             if target is None:
                 raise CLIError(f"{file}: [reliability.random.{name}]: needs target (e.g. 'structure.frequency_hz[1]')")
+            _check_target(targets, name, str(target), f"{file}: [reliability.random.{name}] target")
             variables[name], targets[name] = marg, target
     else:
         f = [float(v) for v in case.structure.natural_frequencies_hz()]
         for i, fi in enumerate(f):
             variables[f"f{i + 1}"] = rl.Normal(fi, 0.02 * fi, "Hz")
             targets[f"f{i + 1}"] = f"structure.frequency_hz[{i}]"
+    if args.wind is not None and args.wind_return is not None:  # issue #30 item 5: one of them, never one ignored
+        raise CLIError(f"--wind {args.wind} and --wind-return {args.wind_return:g}: give one wind distribution, "
+                       "not both")
     if args.wind is not None:
         wind = parse_distribution(args.wind, "--wind", "m/s")
     elif args.wind_return is not None:
-        for flag, v in (("--wind-return", args.wind_return), ("--return-period", args.return_period - 1.0),
-                        ("--cov", args.cov), ("--years", args.years)):
+        check_positive("--wind-return", args.wind_return, "m/s")
+        if not (math.isfinite(args.return_period) and args.return_period > 1):
+            raise CLIError(f"--return-period {args.return_period!r}: must be finite and > 1 (years; a return "
+                           "period is the mean time between exceedances of annual maxima)")
+        for flag, v in (("--cov", args.cov), ("--years", args.years)):
             check_positive(flag, v)
         wind = rl.extreme_wind(args.wind_return, args.return_period, args.cov, args.years)
     elif "wind" in sec:
         w = dict(sec["wind"])
         if "U_return" in w:
+            from ..io.schema import did_you_mean
+
+            for k in w:
+                if k not in RETURN_WIND_KEYS:
+                    raise CLIError(f"{file}: [reliability] wind {k}: unknown key; valid: {', '.join(RETURN_WIND_KEYS)}"
+                                   + did_you_mean(k, RETURN_WIND_KEYS))
+            if not float(w.get("T_return", 50.0)) > 1:
+                raise CLIError(f"{file}: [reliability] wind T_return = {w['T_return']!r}: must be > 1 (years)")
             wind = rl.extreme_wind(float(w["U_return"]), float(w.get("T_return", 50.0)), float(w.get("cov", 0.12)),
                                    float(w.get("years", 50.0)))
         else:
@@ -198,6 +248,14 @@ def _inputs(args, case):
     return rl.RandomVector(variables), targets
 
 
+def _check_target(targets, name, target, where):
+    """Two random inputs on one target: the second would overwrite the first (issue #30 item 4)."""
+    norm = re.sub(r"\s+", "", target)
+    for other, t in targets.items():
+        if re.sub(r"\s+", "", str(t)) == norm:
+            raise CLIError(f"{where}: target {target!r} already belongs to {other!r}; one random input per target")
+
+
 def run(args) -> int:
     import jax
     import numpy as np
@@ -208,6 +266,9 @@ def run(args) -> int:
 
     check_positive("--u-max", args.u_max, "m/s")
     check_positive_int("--n-sweep", args.n_sweep)
+    check_size("--n-sweep", args.n_sweep, 1, MAX_SWEEP, "speeds in the seeding sweep")
+    for flag, v in (("--samples", args.samples), ("--is-samples", args.is_samples)):
+        check_size(flag, v, 0, MAX_SAMPLES, "samples")
     samples = 10000 if args.samples is None else args.samples
     sec = _section(args.case)
     if args.samples is None and "samples" in sec:
