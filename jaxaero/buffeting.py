@@ -44,7 +44,7 @@ import numpy as np
 from jaxtyping import Array, Complex, Float
 
 from ._results import RESULTS, first_failure
-from ._validate import check_positive
+from ._validate import check_positive, concrete_or_none
 from .aero.admittance import TabulatedAdmittance, davenport_admittance_squared, sears
 from .aero.derivatives import AbstractFlutterDerivatives
 from .aero.rational import fd_to_matrices
@@ -510,10 +510,25 @@ def buffeting_response(
             )
     if n_nodes > 1 and coherence is None:
         raise ValueError("buffeting_response: a coherence model is required for more than one node")
+    Uc = concrete_or_none(U)
+    if Uc is not None and not (np.all(np.isfinite(Uc)) and np.all(Uc > 0)):  # issue #30 item 3
+        raise ValueError(f"buffeting_response: U = {np.asarray(Uc).tolist()!r}: the mean speed must be finite and > 0 "
+                         "(m/s); no buffeting without a mean wind")
     if f is None:
         if f_max is None:
-            f_max = 5.0 * float(np.max(np.asarray(structure.natural_frequencies_hz())))
-        f = frequency_grid(structure, float(f_max), f_min)
+            fn = concrete_or_none(structure.natural_frequencies_hz())
+            if fn is None:
+                raise ValueError("buffeting_response: the structure is traced (jit/vmap), so the default frequency grid "
+                                 "(5 x its highest natural frequency) is unknown: give f (Hz) or f_max (Hz)")
+            f_max = 5.0 * float(np.max(fn))
+        fm = concrete_or_none(f_max)
+        if fm is None:
+            raise ValueError("buffeting_response: f_max is traced (jit/vmap): give it as a Python float, or give f")
+        if not (np.isfinite(fm) and fm > f_min):
+            raise ValueError(f"buffeting_response: f_max = {float(fm)!r}: must be finite and > f_min = {f_min!r} (Hz)")
+        f = frequency_grid(structure, float(fm), f_min)
+    if concrete_or_none(f) is None:
+        raise ValueError("buffeting_response: the frequency grid f is traced (jit/vmap): give it as a concrete array")
     fc = np.asarray(f, dtype=float)  # concrete grid (checked here; also under jit/grad of the structure)
     f = jnp.asarray(fc)
     if f.ndim != 1 or f.shape[0] < 2:
@@ -568,11 +583,15 @@ def _response(structure, aero, U, spectrum, coherence, pos, f, batch_size, check
     growth = (aeroelastic_growth_rate(*jax.lax.stop_gradient((structure, aero, U))) if check_stability
               else jnp.asarray(jnp.nan, var.dtype))
     unstable = growth >= 0
+    bad_U = ~(jnp.isfinite(U) & (U > 0))  # a traced U <= 0 (a concrete one is refused before)
     std, mstd = _safe_sqrt(var), _safe_sqrt(mvar)
     status = first_failure(
+        (bad_U, RESULTS.out_of_range),
         (unstable, RESULTS.unstable),
         (~(jnp.all(jnp.isfinite(std)) & jnp.all(jnp.isfinite(mstd))), RESULTS.nonfinite),
     )
-    std = jnp.where(unstable, jnp.nan, std)
-    mstd = jnp.where(unstable, jnp.nan, mstd)
+    # NaN by multiplication, not jnp.where: the gradient of a σ without an answer is NaN too (issue #30 item 10)
+    poison = jnp.where(unstable | bad_U, jnp.nan, 1.0)
+    std = std * poison
+    mstd = mstd * poison
     return BuffetingResponse(f, Seta, Sq, std, mstd, m2, U, status, growth)
