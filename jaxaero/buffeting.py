@@ -518,8 +518,8 @@ def buffeting_response(
         if f_max is None:
             fn = concrete_or_none(structure.natural_frequencies_hz())
             if fn is None:
-                raise ValueError("buffeting_response: the structure is traced (jit/vmap), so the default frequency grid "
-                                 "(5 x its highest natural frequency) is unknown: give f (Hz) or f_max (Hz)")
+                raise ValueError("buffeting_response: the structure is traced (jit/vmap), so the default frequency "
+                                 "grid (5 x its highest natural frequency) is unknown: give f (Hz) or f_max (Hz)")
             f_max = 5.0 * float(np.max(fn))
         fm = concrete_or_none(f_max)
         if fm is None:

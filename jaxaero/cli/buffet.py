@@ -48,6 +48,7 @@ from ..buffeting import (
     BuffetingAerodynamics,
     FlutterDerivativeSelfExcited,
     NoSelfExcited,
+    TabulatedAdmittanceModel,
     UnitAdmittance,
     admittance_from_name,
     aeroelastic_eigenvalues,
@@ -148,6 +149,22 @@ def _check_mc_memory(st, samples, n_speeds, n_steps, n_active):
                           hint="; shorten --duration, raise --dt or lower --samples")
     except ValueError as e:
         raise CLIError(str(e)) from None
+
+
+def _check_admittance_range(adm, label, case, speeds, f_max, f_min=1e-3):
+    """A tabulated admittance with ``extrapolation = "error"`` must cover every K = B 2πf/U the analysis
+    reads (f in [f_min, f_max] at every speed): refused before the run, naming the table and both ranges."""
+    if not isinstance(adm, TabulatedAdmittanceModel) or adm.table.extrapolation != "error":
+        return
+    Kt = np.asarray(adm.table.K, dtype=float)
+    k_lo = 2 * math.pi * f_min * case.B / max(speeds)
+    k_hi = 2 * math.pi * f_max * case.B / min(speeds)
+    if k_lo < Kt[0] or k_hi > Kt[-1]:
+        raise CLIError(f"{case.where}: [aero.admittance] {label}: the analysis reads K = B 2 pi f / U in "
+                       f"[{k_lo:.4g}, {k_hi:.4g}] (f from {f_min:g} to {f_max:g} Hz at U = {min(speeds):g} … "
+                       f"{max(speeds):g} m/s), outside the table's K range [{Kt[0]:.4g}, {Kt[-1]:.4g}] with "
+                       "extrapolation = 'error': extend the table, lower --fmax, or set extrapolation = 'clamp' or "
+                       "'linear'")
 
 
 def _turbulence(case, args, n_nodes) -> TurbulenceSpec:
@@ -275,6 +292,7 @@ def run(args) -> int:
         raise CLIError(f"--fmax {f_max:g} Hz exceeds the Nyquist frequency 1/dt = {1 / dt:g} Hz of the simulated "
                        "wind (sampled at dt/2 for RK4): lower --fmax or --dt")
 
+    _check_admittance_range(adm, adm_label, case, speeds, f_max)
     aeros = [BuffetingAerodynamics(model_at(i), case.B, adm, se) for i in range(len(speeds))]
     coords = x if n_nodes > 1 else None
     fd = [buffeting_response(st, aeros[i], u, spec, coh if n_nodes > 1 else None, node_coordinates=coords,

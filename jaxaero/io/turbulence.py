@@ -300,6 +300,7 @@ def load_admittance(file, base, table) -> AdmittanceSpec:
                 if not all(has):
                     continue
                 v = data[f"{p}_re"] + 1j * data[f"{p}_im"]
+                _check_admittance_size(where, f"{p}_re/{p}_im", np.abs(v), x, xv, MAX_ADMITTANCE, "|chi|")
                 vals[:, i, j] = np.conj(v) if td == "exp(-iwt)" else v
             else:
                 if p not in data:
@@ -308,6 +309,7 @@ def load_admittance(file, base, table) -> AdmittanceSpec:
                     k = int(np.argmax(data[p] < 0))
                     raise ValueError(f"{where}: column {p!r}: |chi|^2 must be >= 0, got {float(data[p][k])!r} "
                                      f"at {x} = {float(xv[k])!r}")
+                _check_admittance_size(where, p, data[p], x, xv, MAX_ADMITTANCE**2, "|chi|^2")
                 vals[:, i, j] = np.sqrt(data[p])
             pairs.append(p)
     if not pairs:
@@ -316,6 +318,21 @@ def load_admittance(file, base, table) -> AdmittanceSpec:
     adm = TabulatedAdmittanceModel(tab)
     label = f"table {fname} ({convention}; {', '.join(pairs)}; other pairs chi = 1)"
     return AdmittanceSpec("table", adm, tuple(pairs), label)
+
+
+#: Largest |χ| accepted from an admittance table: measured admittances are of order 1 (|χ| ≤ 1 for the
+#: Sears and Davenport functions, peaks up to about 2 for bluff sections); a larger value is a unit or
+#: column mistake that would scale the buffeting forces silently (issue #30 item 6).
+MAX_ADMITTANCE = 10.0
+
+
+def _check_admittance_size(where, column, mag, x, xv, bound, what):
+    big = ~(np.abs(mag) <= bound)
+    if big.any():
+        k = int(np.argmax(big))
+        raise ValueError(f"{where}: column {column}: {what} = {float(mag[k]):.6g} at {x} = {float(xv[k])!r} is above "
+                         f"{bound:g}: not a plausible aerodynamic admittance (|chi| <= {MAX_ADMITTANCE:g}); check the "
+                         "units and the columns")
 
 
 def load_self_excited(file, table) -> str:
