@@ -152,6 +152,48 @@ def _diagram(system, u_max, n_sweep, path, out, case_name=""):
     save_figure(fig, path)
 
 
+def table_range_report(system, u_max, n_sweep, U_cr=None, U_divergence=None):
+    """Where a flutter-derivative system read its table outside the tabulated K range (issue #30 item 8):
+    None for analytic derivatives, else ``{"K_range", "speeds_outside" (the speeds of the seeding sweep, up
+    to U_cr when found, at which a branch's K = B ω / U is outside the range), "K_read" (the smallest and
+    largest K read there), "U_divergence_from_table_end" (U_divergence uses the static limit K → 0, read
+    at the table's smallest K unless the table has the quasi-steady policy)}``."""
+    if not isinstance(system, fl.DerivativeSystem):
+        return None
+    Kmin, Kmax = (float(np.asarray(v)) for v in system.k_range())
+    if Kmin <= 0 and not math.isfinite(Kmax):
+        return None
+    Us = jnp.linspace(u_max / n_sweep, 1.1 * u_max, n_sweep)  # the seeding sweep's speeds
+    sw = fl.pk_sweep(system, Us)
+    U = np.asarray(sw.U)
+    K = np.asarray(reduced_frequency(np.abs(np.imag(np.asarray(sw.eigenvalues))), U[:, None], float(system.B)))
+    outside = np.asarray(sw.K_outside)
+    used = U <= (U_cr if U_cr is not None and math.isfinite(U_cr) else u_max) * (1 + 1e-12)
+    rows = np.flatnonzero(outside.any(axis=1) & used)
+    return {"K_range": [Kmin, Kmax],
+            "speeds_outside": [float(U[i]) for i in rows],
+            "K_read": [float(K[used].min()), float(K[used].max())] if used.any() else None,
+            "first_speed_outside": bool(outside[0].any()),
+            "U_divergence_from_table_end": bool(U_divergence is not None and math.isfinite(U_divergence)
+                                                and Kmin > 0 and system.derivatives.quasi_steady_limit() is None)}
+
+
+def _table_text(rep) -> str | None:
+    if rep is None or not (rep["speeds_outside"] or rep["U_divergence_from_table_end"]):
+        return None
+    lo, hi = rep["K_range"]
+    parts = []
+    if rep["speeds_outside"]:
+        us = rep["speeds_outside"]
+        parts.append(f"the sweep read the flutter-derivative table outside its K range [{lo:.4g}, {hi:.4g}] at "
+                     f"{len(us)} speed(s) from {min(us):.4g} to {max(us):.4g} m/s (K read "
+                     f"{rep['K_read'][0]:.4g} … {rep['K_read'][1]:.4g}; end values held or extrapolated there)")
+    if rep["U_divergence_from_table_end"]:
+        parts.append(f"U_divergence uses the static limit K -> 0, read at the table's smallest K = {lo:.4g} "
+                     "(extrapolation = 'quasi-steady' gives the exact limit)")
+    return "warning: " + "; ".join(parts)
+
+
 def _status(item) -> dict:
     return {"status": status_name(item), "status_code": status_code(item)}
 
@@ -233,6 +275,16 @@ def run(args) -> int:
                     share = participation(case.structure, mode)
                     out["mode_participation"] = {nm: float(x) for nm, x in zip(case.modes, share)}
                     out["flutter_mode_name"] = case.modes[int(np.argmax(share))]
+                rep = table_range_report(system, args.u_max, args.n_sweep, out["U_cr"], out["U_divergence"])
+                if rep is not None:
+                    out["fd_table"] = rep
+                    if out["status"] == "unstable_at_u_min" and rep["first_speed_outside"]:
+                        # issue #30: not a structure unstable at U_min, a table that does not reach the sweep
+                        out.update(**_status(RESULTS.k_out_of_range))
+                        out["message"] = (f"the sweep starts outside the flutter-derivative table (K range "
+                                          f"[{rep['K_range'][0]:.4g}, {rep['K_range'][1]:.4g}], K read "
+                                          f"{rep['K_read'][0]:.4g} … {rep['K_read'][1]:.4g}): extend the table "
+                                          "or give extrapolation")
                 if args.sensitivities:
                     out["sensitivities"], out["sensitivities_status"] = _finite_sensitivities(
                         r, system, args.u_max, args.n_sweep)
@@ -257,6 +309,10 @@ def run(args) -> int:
             print(f"  U_cr = {out['U_cr']:.4f} m/s   status: {out['status']}")
             if clean.get("f_cr") is not None:
                 print(f"  f_cr = {out['f_cr']:.5f} Hz   K_cr = {out['K_cr']:.5f}")
+        if out.get("message"):
+            print(f"  {out['message']}")
+        if _table_text(out.get("fd_table")):
+            print("  " + _table_text(out["fd_table"]))
         if clean.get("unresolved_crossings_below"):
             print("  " + unresolved_warning(out["unresolved_crossings_below"]).lstrip("; "))
         if clean.get("U_divergence") is not None:
@@ -273,7 +329,10 @@ def run(args) -> int:
         if args.plot and system is not None:
             print(f"  wrote {args.plot}")
         for row in out.get("in_wind_modes", []):
-            print(f"  in-wind modes at U = {row['U']:g} m/s ({method}):")
+            print(f"  in-wind modes at U = {row['U']:g} m/s ({method})" +
+                  (f": status {row['status']} ({row['message']})" if row.get("message") else ":"))
+            if row.get("status") == "static_divergence":
+                continue
             for m in row["modes"]:
                 f, z = m["frequency_hz"], m["damping_ratio"]
                 shape = ", ".join(f"{k} {a:+.3f}{b:+.3f}i" for k, (a, b) in m["shape"].items()
@@ -283,5 +342,7 @@ def run(args) -> int:
     # exit code (jaxaero.cli._common): 0 for an answer (successful, no_instability, static_divergence, Selberg's
     # estimate), 1 where the numerics did not deliver one (not_converged, k_out_of_range, unstable_at_u_min,
     # non-finite sensitivities, ...)
-    return exit_code(out["status"], *([out["sensitivities_status"]] if "sensitivities_status" in out else []))
+    in_wind = [row["status"] for row in out.get("in_wind_modes", []) if "status" in row]
+    return exit_code(out["status"], *([out["sensitivities_status"]] if "sensitivities_status" in out else []),
+                     *in_wind)
 

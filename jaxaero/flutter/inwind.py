@@ -38,7 +38,13 @@ class InWindModes:
 
     Fields: ``U`` (nS,) m/s (as requested); ``frequency_hz`` (nS, n); ``damping_ratio`` (nS, n);
     ``shapes`` (nS, n, n) complex, ``shapes[s, j]`` = modal vector η of mode j at speed s (normalised,
-    module docstring); ``eigenvalues`` (nS, n) complex λ (1/s); ``method`` ("pk" or "state-space").
+    module docstring); ``eigenvalues`` (nS, n) complex λ (1/s); ``method`` ("pk" or "state-space");
+    ``status`` (nS,) a :class:`jaxaero._results.RESULTS` name per speed (issue #30 item 7):
+    ``successful``; ``static_divergence`` — the speed is at or above the static divergence speed
+    ``U_divergence`` (no oscillatory in-wind modes there: the numbers are NaN); ``k_out_of_range`` — a
+    mode's reduced frequency K = B ω / U lies outside the flutter-derivative table's ``K_range`` (the
+    numbers rest on extrapolated or held values, ``K_outside`` says which modes); ``nonfinite``.
+    ``K`` (nS, n): the reduced frequency of each mode (p-k only, else None).
     """
 
     U: np.ndarray
@@ -47,6 +53,11 @@ class InWindModes:
     shapes: np.ndarray
     eigenvalues: np.ndarray
     method: str
+    status: tuple = ()
+    K: np.ndarray | None = None
+    K_outside: np.ndarray | None = None
+    K_range: tuple | None = None
+    U_divergence: float | None = None
 
     def as_dict(self, names) -> list[dict]:
         """JSON-ready list, one entry per speed: ``{"U", "modes": [{"name", "frequency_hz",
@@ -60,7 +71,22 @@ class InWindModes:
                 modes.append({"name": name, "frequency_hz": _num(self.frequency_hz[s, j]),
                               "damping_ratio": _num(self.damping_ratio[s, j]),
                               "shape": {nk: [_num(c.real), _num(c.imag)] for nk, c in zip(names, v)}})
-            out.append({"U": float(u), "modes": modes})
+            row = {"U": float(u), "modes": modes}
+            if self.status:
+                row["status"] = self.status[s]
+            if self.K is not None:
+                for j, m in enumerate(modes):
+                    m["K"] = _num(self.K[s, j])
+                    m["K_outside_table"] = bool(self.K_outside[s, j])
+                row["K_range"] = [_num(v) for v in self.K_range]
+            if self.status and self.status[s] == "static_divergence":
+                row["message"] = (f"at or above the static divergence speed U_d = {self.U_divergence:.4g} m/s: "
+                                  "no in-wind modes")
+            elif self.status and self.status[s] == "k_out_of_range":
+                bad = [names[j] for j in np.flatnonzero(self.K_outside[s])]
+                row["message"] = (f"K of mode(s) {', '.join(bad)} outside the flutter-derivative table's range "
+                                  f"[{self.K_range[0]:.4g}, {self.K_range[1]:.4g}]: extrapolated or held values")
+            out.append(row)
         return out
 
 
@@ -152,4 +178,30 @@ def in_wind_modes(system, speeds, n_grid: int = 60) -> InWindModes:
     shapes = np.stack([[_normalise(st, vec_b[s][:, b]) for b in order] for s in range(U.size)])
     freq = np.abs(lam.imag) / (2 * np.pi)
     zeta = -lam.real / np.maximum(np.abs(lam), 1e-300)
-    return InWindModes(U, freq, zeta, shapes, lam, method)
+    # issue #30 item 7: speeds above static divergence, and modes read outside the table, are statuses
+    Ud = float(np.asarray(system.divergence(umax)[0]))
+    Ud_ok = np.isfinite(Ud)
+    K = K_out = K_range = None
+    if method == "pk":
+        Kmin, Kmax = (float(np.asarray(v)) for v in system.k_range())
+        K = float(np.asarray(system.B)) * 2 * np.pi * freq / U[:, None]
+        K_out = ~((K >= Kmin) & (K <= Kmax))
+        K_range = (Kmin, Kmax)
+    status = []
+    for s, u in enumerate(U):
+        if Ud_ok and u >= Ud:
+            status.append("static_divergence")
+            freq[s] = zeta[s] = np.nan
+            lam[s] = np.nan
+            shapes[s] = np.nan
+            if K is not None:
+                K[s] = np.nan
+                K_out[s] = False
+        elif not (np.all(np.isfinite(lam[s])) and np.all(np.isfinite(shapes[s]))):
+            status.append("nonfinite")
+        elif K_out is not None and K_out[s].any():
+            status.append("k_out_of_range")
+        else:
+            status.append("successful")
+    return InWindModes(U, freq, zeta, shapes, lam, method, tuple(status), K, K_out, K_range,
+                       Ud if Ud_ok else None)
