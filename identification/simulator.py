@@ -103,6 +103,13 @@ def _uniform_dt(where: str, t) -> float:
         raise ValueError(f"{where}.t: need a 1-D time vector of >= 2 samples, got shape {t.shape}")
     d = np.diff(t)
     dt = float(np.mean(d))
+    if not np.all(np.isfinite(t)):
+        i = int(np.argmax(~np.isfinite(t)))
+        raise ValueError(f"{where}.t: non-finite time {t[i]!r} at index {i}")
+    if np.any(d <= 0):  # issue #30: a decreasing or repeated time is not "non-uniform sampling"
+        i = int(np.argmax(d <= 0))
+        raise ValueError(f"{where}.t: must be strictly increasing, got t[{i}] = {t[i]!r} then t[{i + 1}] = "
+                         f"{t[i + 1]!r}" + (" (the whole vector decreases: reversed?)" if np.all(d < 0) else ""))
     if not (dt > 0) or np.max(np.abs(d - dt)) > 1e-9 * max(dt, 1e-300) + 1e-12:
         i = int(np.argmax(np.abs(d - dt)))
         raise ValueError(f"{where}.t: non-uniform sampling (step {d[i]!r} at index {i}, mean {dt!r})")
@@ -151,6 +158,7 @@ class ForcedMotionRecord(eqx.Module):
         self.components, self.name = comps, str(name)
         self.checkpoint = _check_checkpoint_field(where, checkpoint, substeps)
         self.weight = jnp.asarray(_positive(where, "weight", weight))
+        _check_not_all_zero(where, "forces", F[discard:], comps, ("D", "L", "M"), sigma)
         self.sigma = jnp.asarray(_sigma(where, F[discard:], sigma, comps))
         wind.check_covers(F.shape[0] * float(dt))
 
@@ -159,6 +167,9 @@ class ForcedMotionRecord(eqx.Module):
         """Record from a time vector ``t`` (uniform, starting at 0: the simulator starts there)."""
         where = f"ForcedMotionRecord {kwargs.get('name', 'record')!r}"
         dt = _uniform_dt(where, t)
+        n_f = np.shape(forces)[0] if np.ndim(forces) else 0
+        if np.size(t) != n_f:  # issue #30: one time per force row
+            raise ValueError(f"{where}.t: {np.size(t)} times for {n_f} rows of forces: give one time per row")
         if abs(float(np.asarray(t)[0])) > 1e-12 * dt:
             raise ValueError(f"{where}.t: must start at 0 (the run's origin), got t[0] = {float(np.asarray(t)[0])!r}")
         return cls(motion, wind, forces, dt=dt, **kwargs)
@@ -220,6 +231,7 @@ class ResponseRecord(eqx.Module):
         self.dt, self.substeps, self.discard, self.dofs, self.name = float(dt), substeps, discard, dofs, str(name)
         self.checkpoint = _check_checkpoint_field(where, checkpoint, substeps)
         self.weight = jnp.asarray(_positive(where, "weight", weight))
+        _check_not_all_zero(where, "response", q[discard:].reshape(-1, 3), dofs, ("y", "z", "theta"), sigma)
         self.sigma = jnp.asarray(_sigma(where, q[discard:].reshape(-1, 3), sigma, dofs))
         wind.check_covers(q.shape[0] * float(dt))
 
@@ -255,6 +267,20 @@ def _positive(where, name, v):
     if a.ndim != 0 or not (np.isfinite(a) and a > 0):
         raise ValueError(f"{where}.{name}: must be a finite scalar > 0, got {v!r}")
     return a
+
+
+def _check_not_all_zero(where, field, values, comps, labels, sigma):
+    """A fitted record that is zero in every fitted component has nothing to fit (issue #30 item 9: such a
+    fit 'succeeded' with an arbitrary parameter and R² NaN); one all-zero component has no default noise
+    scale (its RMS is 0)."""
+    v = np.asarray(values, dtype=float)
+    zero = [c for c in comps if not np.any(v[..., c] != 0)]
+    if len(zero) == len(comps):
+        raise ValueError(f"{where}.{field}: every fitted component ({', '.join(labels[c] for c in comps)}) is zero "
+                         "in every sample: nothing to fit (a blank or disconnected channel?)")
+    if zero and sigma is None:
+        raise ValueError(f"{where}.{field}: component(s) {', '.join(labels[c] for c in zero)} are zero in every "
+                         "sample: leave them out of the fitted components, or give sigma for them")
 
 
 def _sigma(where, values, sigma, comps):
@@ -359,6 +385,16 @@ def _params(target, spec) -> list[_Param]:
             np.asarray(transform.scale, dtype=float), p0.shape)
         if not np.all(np.isfinite(scale) & (scale > 0)):
             raise ValueError(f"fit parameter {name!r}: scale must be finite and > 0, got {scale!r}")
+        if transform.mask is not None:
+            m = np.asarray(transform.mask)
+            try:
+                np.broadcast_to(m, p0.shape)
+            except ValueError:
+                raise ValueError(f"fit parameter {name!r}: mask has shape {m.shape}, the parameter {p0.shape}: "
+                                 "give one True/False per entry of the parameter") from None
+            if m.dtype != bool:
+                raise ValueError(f"fit parameter {name!r}: mask must be booleans (True = fitted), got dtype "
+                                 f"{m.dtype}")
         mask = (np.ones(p0.shape, bool) if transform.mask is None
                 else np.broadcast_to(np.asarray(transform.mask, bool), p0.shape))
         free = np.flatnonzero(mask.reshape(-1))

@@ -761,6 +761,10 @@ def simulate(
                            + (f" x {batch} members" if batch > 1 else ""),
                       hint="; raise save_every, shorten the run, or use the streaming statistics of "
                            "jaxaero.ensemble (streaming_statistics: memory independent of the record length)")
+    for nm, v in (("eta0", eta0), ("eta_dot0", eta_dot0)):  # issue #30: a clear message, not a broadcast error
+        if v is not None and tuple(np.shape(v))[-1:] != (structure.n_modes,):
+            raise ValueError(f"simulate: {nm} has shape {tuple(np.shape(v))}: expected ({structure.n_modes},), one "
+                             f"generalised coordinate per mode of the structure ({structure.n_modes} modes)")
     check_step_stability(structure, model, wind, dt, eta0, eta_dot0, stability)
     # ``one``: a runtime 1 for the step's exact x / 1 kernel boundaries (CoupledStep); a NumPy array, so an
     # argument of the compiled program (inside a caller's jit it becomes a constant and the boundaries

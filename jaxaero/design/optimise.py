@@ -135,6 +135,16 @@ def _box(where, st, bounds, mass_budget, optimise_position):
     if not isinstance(st, TMDStructure):
         raise ValueError(f"{where}: needs a TMDStructure (jaxaero.design.with_tmds), got {type(st).__name__}")
     keys = ("mass_ratio", "frequency_hz", "damping_ratio") + (("position",) if optimise_position else ())
+    import difflib
+
+    valid = ("mass_ratio", "frequency_hz", "damping_ratio", "position")
+    for k in bounds:  # issue #30: an unknown key (e.g. "stiffness") was ignored silently
+        if k not in valid:
+            close = difflib.get_close_matches(str(k), valid, n=1, cutoff=0.75)
+            raise ValueError(f"{where}: bounds[{k!r}]: unknown key; valid: {', '.join(valid)}"
+                             + (f" (did you mean {close[0]!r}?)" if close else ""))
+        if k == "position" and not optimise_position:
+            raise ValueError(f"{where}: bounds['position'] given but optimise_position=False: it would be ignored")
     missing = [k for k in keys if k not in bounds]
     if missing:
         raise ValueError(f"{where}: bounds needs (lo, hi) for {missing}")

@@ -204,10 +204,18 @@ def with_tmds(base: AbstractStructure, mass_ratio, frequency_hz, damping_ratio, 
         interpolation: ``"hermite"`` (C¹, default) or ``"linear"`` (module docstring).
     """
     mu = jnp.atleast_1d(jnp.asarray(mass_ratio, dtype=float))
+    if mu.ndim != 1:
+        raise ValueError(f"with_tmds: mass_ratio must be a scalar or a 1-D array (one per TMD), got shape {mu.shape}")
+    if not np.all(np.isfinite(np.asarray(mu))):  # issue #30: NaN > 0 is False, so NaN passed the sign check
+        raise ValueError(f"with_tmds: mass_ratio must be finite, got {np.asarray(mu).tolist()}")
     k = mu.shape[0]
 
     def arr(name, v):
-        a = jnp.broadcast_to(jnp.asarray(v, dtype=float), (k,))
+        a0 = jnp.asarray(v, dtype=float)
+        if a0.ndim > 1 or (a0.ndim == 1 and a0.shape[0] not in (1, k)):  # issue #30: name the mismatch
+            raise ValueError(f"with_tmds: {name} has {a0.shape[0] if a0.ndim == 1 else a0.shape} values for {k} "
+                             f"TMD(s) (mass_ratio has {k}): give one per TMD or a scalar")
+        a = jnp.broadcast_to(a0, (k,))
         if not np.all(np.isfinite(np.asarray(a))):
             raise ValueError(f"with_tmds: {name} must be finite, got {np.asarray(a).tolist()}")
         return a
