@@ -38,6 +38,10 @@ class RESULTS(eqx.Enumeration):
         "the aeroelastic system is unstable at this mean speed (above flutter or divergence): no stationary "
         "response"
     )
+    invalid_input = (
+        "a physical input of this sample is outside its domain (a natural frequency, modal mass or mass "
+        "<= 0, or a non-finite structural parameter): no analysis"
+    )
     unstable_at_u_min = (
         "already unstable at the lowest speed of the sweep (a mode with negative damping at U_min: a "
         "non-physical structure, e.g. negative damping, or U_min above the instability); no flutter speed"

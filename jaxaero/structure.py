@@ -97,6 +97,16 @@ class AbstractStructure(eqx.Module):
         w2 = jnp.linalg.eigvals(jnp.linalg.solve(m, k))
         return jnp.sort(jnp.sqrt(jnp.real(w2))) / (2 * jnp.pi)
 
+    def invalid_parameters(self):
+        """Whether a structural parameter is outside its domain (Bool array, traced-safe): non-finite mass or
+        stiffness, a mass diagonal <= 0 or a stiffness diagonal < 0.  Concrete structures are refused at
+        construction; traced ones (a vmapped batch, reliability draws) are reported by the flutter analyses
+        as ``RESULTS.invalid_input`` for that sample (issue #30), never as a physical outcome."""
+        m, k = self.mass_matrix(), self.stiffness_matrix()
+        ok = (jnp.all(jnp.isfinite(m)) & jnp.all(jnp.isfinite(k)) & jnp.all(jnp.diagonal(m) > 0)
+              & jnp.all(jnp.diagonal(k) >= 0) & jnp.all(jnp.isfinite(self.damping_matrix())))
+        return ~ok
+
     def still_air_unstable(self, tolerance: float = 1e-9):
         """Whether the structure alone (still air, U = 0) has a growing free vibration: an eigenvalue λ of
         :meth:`state_matrix` with Re λ > ``tolerance``·max|λ| (Bool array; works on traced fields, e.g. a
@@ -200,6 +210,13 @@ class ModalStructure(AbstractStructure):
 
     def damping_matrix(self):
         return jnp.diag(2 * self.damping_ratio * self.modal_mass * self.omega)
+
+    def invalid_parameters(self):
+        """A natural frequency or modal mass <= 0, or a non-finite one (the stiffness m ω² hides the sign of
+        a negative frequency, so the fields are checked, not the matrices)."""
+        ok = (jnp.all(self.frequency_hz > 0) & jnp.all(self.modal_mass > 0) & jnp.all(jnp.isfinite(self.frequency_hz))
+              & jnp.all(jnp.isfinite(self.modal_mass)) & jnp.all(jnp.isfinite(self.damping_ratio)))
+        return ~ok
 
     def still_air_unstable(self, tolerance: float = 1e-9):
         """Uncoupled modes grow in still air exactly when a damping ratio is negative (exact; traced-safe)."""

@@ -59,7 +59,7 @@ EXIT_ANSWER, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
 ANSWER_STATUSES = frozenset({"successful", "no_instability", "static_divergence", "unstable", "estimate"})
 #: Status names where the numerics did not deliver the answer (exit 1).
 FAILED_STATUSES = frozenset({"diverged", "nonfinite", "out_of_range", "not_converged", "k_out_of_range",
-                             "unstable_at_u_min"})
+                             "unstable_at_u_min", "invalid_input"})
 
 #: The policy as ``jaxaero --help`` prints it.
 EXIT_POLICY = """exit codes (every command):

@@ -110,6 +110,12 @@ class TMDStructure(AbstractStructure):
         self.node_coordinates, self.reference_mass = node_coordinates, reference_mass
         self.interpolation = interpolation
 
+    def invalid_parameters(self):
+        """The base structure's check, and a TMD mass ratio or frequency <= 0 or non-finite (issue #30)."""
+        ok = (jnp.all(self.mass_ratio > 0) & jnp.all(self.frequency_hz > 0) & jnp.all(jnp.isfinite(self.mass_ratio))
+              & jnp.all(jnp.isfinite(self.frequency_hz)) & jnp.all(jnp.isfinite(self.damping_ratio)))
+        return self.base.invalid_parameters() | ~ok
+
     def __check_init__(self):
         if self.interpolation not in INTERPOLATIONS:
             raise ValueError(f"TMDStructure.interpolation: expected one of {INTERPOLATIONS}, "

@@ -421,7 +421,9 @@ def _flutter_speed(
     mode = _normalise_mode(system.flutter_mode(v))
     div_first = jnp.isfinite(Ud) & (~found | (Ud < jnp.where(conv, U_cr, U0)))
     k_out = system.k_out_of_range(U_cr, om_cr)
+    invalid = sys_ng.structure.invalid_parameters()  # issue #30: a traced f <= 0 is no physical outcome
     status = first_failure(
+        (invalid, RESULTS.invalid_input),
         (~finite_sweep, RESULTS.nonfinite),
         (unstable0, RESULTS.unstable_at_u_min),
         (div_first, RESULTS.static_divergence),
@@ -429,8 +431,9 @@ def _flutter_speed(
         (~conv, RESULTS.not_converged),
         (k_out, RESULTS.k_out_of_range),
     )
-    good = found & conv & finite_sweep & ~unstable0
+    good = found & conv & finite_sweep & ~unstable0 & ~invalid
     nan = jnp.asarray(jnp.nan)
+    Ud = jnp.where(invalid, nan, Ud)
     return FlutterResult(
         U_cr=jnp.where(good, U_cr, nan),
         omega_cr=jnp.where(good, om_cr, nan),
