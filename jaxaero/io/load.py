@@ -289,9 +289,16 @@ def _sparse_shapes(file, base, fname, n, names):
     """Mode shapes (nodes, 3, modes) and x from a CSV whose columns are ``x`` and, per mode i, any of
     ``y{i}, z{i}, theta{i}`` (absent columns are zero; each mode needs at least one)."""
     origin = f"from {file} [structure] mode_shapes_file"
-    cols = [f"{c}{i + 1}" for i in range(n) for c in ("y", "z", "theta")]
+    extra = 64  # columns of more modes than frequency_hz has are read, to report the count mismatch clearly
+    cols = [f"{c}{i + 1}" for i in range(n + extra) for c in ("y", "z", "theta")]
     data = read_csv_columns(base / fname, ["x"], cols, origin=origin)
     where = label(base / fname, origin)
+    in_file = sorted({int(k.lstrip("yzthea")) for k in data if k != "x"})
+    n_file = in_file[-1] if in_file else 0
+    if n_file != n:  # issue #30: "6 frequencies for 5 modes", not "mode 6 has no column"
+        raise ValueError(f"{file}: [structure] frequency_hz has {n} value(s) ({n} modes), but {where} has columns "
+                         f"for {n_file} mode(s) (1 … {n_file}): give one frequency (and modal mass, damping ratio) "
+                         "per mode of the file")
     if data["x"].size < 2:
         raise ValueError(f"{where}: column 'x' needs at least 2 nodes, got {data['x'].size}")
     check_increasing(where, "x", data["x"])
