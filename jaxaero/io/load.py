@@ -152,7 +152,8 @@ def _load_file(path: pathlib.Path) -> Case:
     for key in aero:
         if key not in ("static", "flutter_derivatives", "admittance", "self_excited"):
             raise ValueError(f"{file}: [aero.{key}]: unknown section; valid: [aero.static], "
-                             "[aero.flutter_derivatives], [aero.admittance], [aero.self_excited]")
+                             "[aero.flutter_derivatives], [aero.admittance], [aero.self_excited]"
+                             + did_you_mean(key, ("static", "flutter_derivatives", "admittance", "self_excited")))
     if "static" not in aero and "flutter_derivatives" not in aero:
         raise ValueError(f"{file}: [aero.static]: required section is missing (only a case with "
                          "[aero.flutter_derivatives], analysed by p-k, may omit it)")

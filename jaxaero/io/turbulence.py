@@ -63,7 +63,7 @@ from ..buffeting import ADMITTANCE_NAMES, TabulatedAdmittanceModel, admittance_f
 from ..wind import DavenportCoherence, ExponentialCoherence, KaimalSpectrum, N400Spectrum, VonKarmanSpectrum
 from ..wind.spectra import ComponentSpectra
 from .paths import resolve_data_file
-from .schema import Section, wrap
+from .schema import Section, did_you_mean, wrap
 
 __all__ = [
     "SPECTRUM_KINDS",
@@ -223,6 +223,11 @@ def load_turbulence(file, table) -> TurbulenceSpec:
     comps, iso = [], True
     for n in COMPONENTS:
         if not sec.has(n):
+            other = [k for k in table if k not in COMPONENTS and isinstance(table[k], dict)]
+            if other:  # a misspelt component table, e.g. [turbulence.uu]
+                hint = did_you_mean(other[0], COMPONENTS)
+                raise ValueError(f"{file}: [turbulence.{other[0]}]: unknown section{hint}; valid: "
+                                 + ", ".join(f"[turbulence.{c}]" for c in COMPONENTS))
             raise ValueError(f"{file}: [turbulence.{n}]: required section is missing (give intensity = 0 for an "
                              "unused component)")
         c = Section(file, f"turbulence.{n}", table[n])
