@@ -243,13 +243,15 @@ class LinearUnsteady(AbstractLinearForceModel):
         A = self.rfa.A
         mv = lambda M, v: jnp.einsum("ij,...j->...i", M, v)
         Tb = jnp.broadcast_to(T, kin.q.shape)  # explicit (3,) -> (..., 3)
+        # ½ρU² [A1 q + (B/U) A2 q̇ + (B/U)² A3 q̈ + Σ A x] with U multiplied in, not divided out: still air
+        # (U = 0, documented as valid) gives the finite added-mass term ½ρB² A3 q̈, not 0·inf = NaN
         Fh = (
-            mv(A[0], kin.q * Tb)
-            + (self.B / U) * mv(A[1], kin.qdot * Tb)
-            + (self.B / U) ** 2 * mv(A[2], kin.qddot * Tb)
-            + jnp.einsum("nij,...nj->...i", A[3:], state["x"])
+            U**2 * mv(A[0], kin.q * Tb)
+            + (self.B * U) * mv(A[1], kin.qdot * Tb)
+            + self.B**2 * mv(A[2], kin.qddot * Tb)
+            + U**2 * jnp.einsum("nij,...nj->...i", A[3:], state["x"])
         )
-        return 0.5 * self.rho * U**2 * jnp.broadcast_to(S, Fh.shape) * Fh
+        return 0.5 * self.rho * jnp.broadcast_to(S, Fh.shape) * Fh
 
     def buffeting(self, state, t, kin: Kinematics, wind: WindSample):
         if self.precomputed is not None:
