@@ -378,3 +378,95 @@ def test_cli_exits_cleanly_on_mutated_cases_and_flags(workdir, call, capsys):
     assert res["status"] == "successful" if rc == 0 else res["status"] != "successful"
     for k in ("rms", "max"):
         assert all(v is not None and math.isfinite(v) for v in res[k].values()), res
+
+
+# ------------------------------------------------------------------------------------------------
+# Issue #30: the newer surfaces — data-file names, reliability specs, admittance tables, in-wind speeds
+# ------------------------------------------------------------------------------------------------
+
+_PATH_PARTS = st.sampled_from(["..", ".", "sub", "a.csv", "", "/", "etc", "passwd", "~", "x..y", " "])
+
+
+@fuzz_settings(500)
+@given(parts=st.lists(_PATH_PARTS, min_size=1, max_size=6), absolute=st.booleans())
+def test_data_file_names_resolve_inside_or_are_refused(tmp_path_factory, parts, absolute):
+    # a name from a case file resolves inside the case's folder, or is refused naming it (never a file outside)
+    from jaxaero.io.paths import resolve_data_file
+
+    base = pathlib.Path(tmp_path_factory.getbasetemp()) / "fuzz-paths" / "case"
+    (base / "sub").mkdir(parents=True, exist_ok=True)
+    name = ("/" if absolute else "") + "/".join(parts)
+    try:
+        p = resolve_data_file(base, name, "fuzz.toml [aero.static] file")
+    except ValueError as e:
+        assert "fuzz.toml [aero.static] file" in str(e) and repr(name) in str(e)
+        return
+    p.relative_to(base.resolve())  # inside the case's folder
+
+
+_DIST_TEXT = st.one_of(
+    st.builds(lambda k, a, b: f"{k}:{a},{b}", st.sampled_from(["normal", "lognormal", "gumbel", "weibull", "beta"]),
+              st.sampled_from(["0.1", "0.278", "-1", "0", "nan", "inf", "x", "1e300"]),
+              st.sampled_from(["0.008", "0", "-0.1", "nan", "2", ""])),
+    st.sampled_from(["normal", "normal:1", ":,", ""]),
+)
+_SPEC = st.builds(lambda n, d, t: f"{n}={d}@{t}", st.sampled_from(["f_t", "g", "f_z", "U_wind", "1x"]), _DIST_TEXT,
+                  st.sampled_from(["structure.frequency_hz[0]", "structure.frequency_hz[1]", "structure.modal_mass*",
+                                   " structure.frequency_hz[1] "]))
+
+
+@fuzz_settings(300)
+@given(specs=st.lists(_SPEC, min_size=1, max_size=4))
+def test_reliability_random_specs_are_refused_or_distinct(specs):
+    # duplicate names or targets, bad distributions: a CLIError naming the flag; else distinct names and targets
+    import argparse
+
+    from jaxaero.cli._common import CLIError
+    from jaxaero.cli.reliability import _inputs
+
+    args = argparse.Namespace(case="iabse-1.1a", random=specs, wind="gumbel:45,5", wind_return=None,
+                              return_period=50.0, cov=0.12, years=50.0)
+    try:
+        rv, targets = _inputs(args, None)
+    except CLIError as e:
+        assert "--random" in str(e) or "U_wind" in str(e)
+        return
+    norm = [t.replace(" ", "") for t in targets.values()]
+    assert len(set(norm)) == len(norm) == len(specs)
+    assert set(rv.names) == set(targets) | {"U_wind"}
+
+
+_ADM_VALUE = st.sampled_from(["1.0", "0.5", "-0.3", "0", "1e200", "11", "9.9", "nan", "inf", "x"])
+
+
+@fuzz_settings(120)
+@given(rows=st.lists(st.tuples(st.sampled_from(["0.1", "0.5", "1.0", "2.0", "0", "-1", "nan"]), _ADM_VALUE,
+                               _ADM_VALUE), min_size=1, max_size=5),
+       convention=st.sampled_from(["amplitude", "squared"]))
+def test_admittance_tables_are_refused_or_plausible(workdir, rows, convention):
+    data = copy.deepcopy(BASE["kavrakov2017-cantilever"])
+    data["aero"]["admittance"] = {"kind": "table", "file": "fuzz-adm.csv", "x": "K", "convention": convention,
+                                  "extrapolation": "clamp"}
+    if convention == "amplitude":
+        data["aero"]["admittance"]["time_dependence"] = "exp(+iwt)"
+        head = "K,Lw_re,Lw_im"
+    else:
+        head = "K,Lw,Mw"
+    (workdir / "fuzz-adm.csv").write_text(head + "\n" + "".join(",".join(r) + "\n" for r in rows))
+    path = _write(workdir, "adm", data)
+    try:
+        case = load_case(path)
+    except ValueError as e:
+        assert "fuzz-adm.csv" in str(e) or path.name in str(e), str(e)
+        return
+    table = case.admittance.admittance.table
+    assert np.all(np.isfinite(np.asarray(table.values))) and np.all(np.abs(np.asarray(table.values)) <= 10.0)
+
+
+@fuzz_settings(100)
+@given(speeds=st.lists(st.sampled_from(["20", "nan", "-5", "0", "inf", "-inf", "1e-300"]), min_size=1, max_size=4)
+       .filter(lambda s: any(v in ("nan", "-5", "0", "inf", "-inf") for v in s)))
+def test_in_wind_speeds_outside_the_domain_exit_2(speeds, capsys):
+    assert main(["flutter", "--speeds", *speeds]) == 2
+    err = capsys.readouterr().err
+    assert "--speeds" in err and "Traceback" not in err

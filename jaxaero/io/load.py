@@ -290,9 +290,15 @@ def _sparse_shapes(file, base, fname, n, names):
     """Mode shapes (nodes, 3, modes) and x from a CSV whose columns are ``x`` and, per mode i, any of
     ``y{i}, z{i}, theta{i}`` (absent columns are zero; each mode needs at least one)."""
     origin = f"from {file} [structure] mode_shapes_file"
-    extra = 64  # columns of more modes than frequency_hz has are read, to report the count mismatch clearly
-    cols = [f"{c}{i + 1}" for i in range(n + extra) for c in ("y", "z", "theta")]
-    data = read_csv_columns(base / fname, ["x"], cols, origin=origin)
+    cols = [f"{c}{i + 1}" for i in range(n) for c in ("y", "z", "theta")]
+    try:
+        data = read_csv_columns(base / fname, ["x"], cols, origin=origin)
+    except ValueError as first:  # columns of more modes than frequencies? report the count, not "unknown column"
+        more = [f"{c}{i + 1}" for i in range(n + 64) for c in ("y", "z", "theta")]
+        try:
+            data = read_csv_columns(base / fname, ["x"], more, origin=origin)
+        except ValueError:
+            raise first from None
     where = label(base / fname, origin)
     in_file = sorted({int(k.lstrip("yzthea")) for k in data if k != "x"})
     n_file = in_file[-1] if in_file else 0
