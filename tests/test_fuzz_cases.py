@@ -16,6 +16,11 @@ Hypothesis runs derandomized (a fixed seed: the same examples every run, no exam
 ``deadline=None`` (the first load of a case builds JAX arrays).  The loader properties run 550 mutated
 cases (450 structural mutations, 100 with numbers scaled to extremes), the CLI property 30 (flag and
 case mutations: most exit 2 before compiling; those that compute share the compiled programs).
+
+Issue #30 adds the newer surfaces, 1,020 cases in about a minute on 2 cores: data-file names of a case
+(500: inside the case's folder or refused naming the name), reliability ``--random`` specs (300: refused
+naming the flag, or distinct names and targets), admittance tables (120: refused naming the file, or finite
+and |χ| <= 10) and in-wind ``--speeds`` outside the domain (100: exit 2 before any work).
 """
 
 from __future__ import annotations
@@ -464,8 +469,8 @@ def test_admittance_tables_are_refused_or_plausible(workdir, rows, convention):
 
 
 @fuzz_settings(100)
-@given(speeds=st.lists(st.sampled_from(["20", "nan", "-5", "0", "inf", "-inf", "1e-300"]), min_size=1, max_size=4)
-       .filter(lambda s: any(v in ("nan", "-5", "0", "inf", "-inf") for v in s)))
+@given(speeds=st.lists(st.sampled_from(["20", "nan", "-5", "0", "inf", "-0.5", "1e-300"]), min_size=1, max_size=4)
+       .filter(lambda s: any(v in ("nan", "-5", "0", "inf", "-0.5") for v in s)))
 def test_in_wind_speeds_outside_the_domain_exit_2(speeds, capsys):
     assert main(["flutter", "--speeds", *speeds]) == 2
     err = capsys.readouterr().err
