@@ -368,7 +368,7 @@ def test_accepted_reliability_unknown_key_gets_did_you_mean(tmp_path, capsys):
 
 @pytest.mark.parametrize("old,new,needle", [
     ("[aero.static]", "[aero.statc]", "did you mean 'static'?"),
-    ("[deck]\nB = ", "[deck]\nBb = 1.0\nB = ", "[deck] Bb = 1.0: unknown key"),
+    ("[turbulence.u]", "[turbulence.uu]", "[turbulence.uu]: unknown section"),
 ])
 def test_accepted_unknown_keys_in_case_tables(tmp_path, old, new, needle):
     p = _copy_case(tmp_path, "kavrakov2017-cantilever", ["kavrakov2017-cantilever-static.csv"])
