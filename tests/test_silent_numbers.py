@@ -275,8 +275,9 @@ def test_unclear_frequency_count_versus_mode_shape_columns(tmp_path):
     _edit(p, "frequency_hz = [0.12, 0.20, 0.28, 0.45, 0.50]", "frequency_hz = [0.12, 0.20, 0.28, 0.45, 0.50, 0.6]")
     _edit(p, "modal_mass = [6.822e6, 6.822e6, 6.822e6, 7.41e8, 6.822e6]",
           "modal_mass = [6.822e6, 6.822e6, 6.822e6, 7.41e8, 6.822e6, 6.822e6]")
-    with pytest.raises(ValueError, match=r"frequency_hz has 6 value\(s\) \(6 modes\), but span-girder-demo-modes\.csv"
-                                         r" .*has columns for 5 mode\(s\)"):
+    with pytest.raises(ValueError, match=r"mode 6 \('mode6'\) has no column.*; \[structure\] frequency_hz has 6 "
+                                         r"value\(s\) \(6 modes\) and span-girder-demo-modes\.csv has columns for 5 "
+                                         r"mode\(s\)"):
         load_case(p)
 
 

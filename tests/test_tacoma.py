@@ -10,6 +10,7 @@ Where the numbers come from:
 """
 
 import pathlib
+import shutil
 
 import equinox as eqx
 import jax
@@ -175,8 +176,8 @@ def test_time_domain_growth_equals_state_space_eigenvalue(case, table_result, ra
 
 
 def test_lu_needs_flutter_derivatives(tmp_path):
-    text = (CASES / "tacoma-mataich2025.toml").read_text().replace(
-        '"tacoma-mataich2025-derivatives.csv"', repr(str(CSV)).replace("'", '"'))
+    shutil.copy(CSV, tmp_path / CSV.name)  # next to the case: data files stay in the case's folder (issue #30)
+    text = (CASES / "tacoma-mataich2025.toml").read_text()
     start = text.index("[aero.flutter_derivatives]")
     bad = text[:start] + text[text.index("[model]"):]
     (tmp_path / "nofd.toml").write_text(bad)

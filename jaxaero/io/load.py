@@ -302,10 +302,10 @@ def _sparse_shapes(file, base, fname, n, names):
     where = label(base / fname, origin)
     in_file = sorted({int(k.lstrip("yzthea")) for k in data if k != "x"})
     n_file = in_file[-1] if in_file else 0
-    if n_file != n:  # issue #30: "6 frequencies for 5 modes", not "mode 6 has no column"
-        raise ValueError(f"{file}: [structure] frequency_hz has {n} value(s) ({n} modes), but {where} has columns "
-                         f"for {n_file} mode(s) (1 … {n_file}): give one frequency (and modal mass, damping ratio) "
-                         "per mode of the file")
+    count = (f"[structure] frequency_hz has {n} value(s) ({n} modes) and {label(base / fname)} has columns for "
+             f"{n_file} mode(s) (1 … {n_file})")
+    if n_file > n:  # issue #30: the counts, not "unknown column 'z6'"
+        raise ValueError(f"{file}: {count}: give one frequency (and modal mass, damping ratio) per mode of the file")
     if data["x"].size < 2:
         raise ValueError(f"{where}: column 'x' needs at least 2 nodes, got {data['x'].size}")
     check_increasing(where, "x", data["x"])
@@ -313,7 +313,8 @@ def _sparse_shapes(file, base, fname, n, names):
     for i in range(n):
         if not any(f"{c}{i + 1}" in data for c in ("y", "z", "theta")):
             raise ValueError(f"{where}: mode {i + 1} ({names[i]!r}) has no column: give at least one of "
-                             f"'y{i + 1}', 'z{i + 1}', 'theta{i + 1}' (absent DOF columns are zero)")
+                             f"'y{i + 1}', 'z{i + 1}', 'theta{i + 1}' (absent DOF columns are zero)"
+                             + (f"; {count}" if n_file < n else ""))
     shapes = np.stack([np.stack([data.get(f"{c}{i + 1}", zero) for c in ("y", "z", "theta")], axis=-1)
                        for i in range(n)], axis=-1)  # (nodes, 3, modes)
     return shapes, data["x"]
