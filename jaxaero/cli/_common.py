@@ -13,7 +13,8 @@ Exit codes (the same for every command, :func:`exit_code`; ``jaxaero --help`` pr
   (``diverged``, ``nonfinite``, ``out_of_range`` — also a check inside a compiled program that stopped
   it), a root that did not converge (``not_converged``), a flutter frequency outside the
   flutter-derivative table (``k_out_of_range``), a system already unstable at the lowest speed of the
-  sweep (``unstable_at_u_min``: no flutter speed), non-finite sensitivities, failed Monte Carlo members,
+  sweep (``unstable_at_u_min``: no flutter speed), a traced structural input outside its domain
+  (``invalid_input``), non-finite sensitivities, failed Monte Carlo members,
   a reliability analysis that did not converge;
 * **2**: bad input (a flag, a case file), printed without a traceback before any long computation.
 """
@@ -68,7 +69,8 @@ EXIT_POLICY = """exit codes (every command):
   1  the numerics did not deliver it: a run stopped early (diverged, nonfinite, out_of_range, or a check
      inside the compiled program), a root did not converge (not_converged), K_cr outside the
      flutter-derivative table (k_out_of_range), unstable already at the lowest speed searched
-     (unstable_at_u_min), non-finite sensitivities, failed Monte Carlo members, reliability not converged
+     (unstable_at_u_min), a structural input outside its domain (invalid_input), non-finite
+     sensitivities, failed Monte Carlo members, reliability not converged
   2  bad input: a flag or a case file (the message names it), or a usage error"""
 
 
