@@ -47,6 +47,10 @@ class RESULTS(eqx.Enumeration):
     no_equilibrium = "no static equilibrium found at this mean speed (Newton failed, or the rest is not stationary)"
     not_periodic = "the response is not periodic (quasi-periodic or chaotic), or the shooting residual stayed large"
     period_doubling = "a Floquet multiplier left the unit circle through -1 (period-doubling bifurcation)"
+    invalid_input = (
+        "a physical input of this sample is outside its domain (a natural frequency, modal mass or mass "
+        "<= 0, or a non-finite structural parameter): no analysis"
+    )
 
 
 # ``print(res.status)`` shows the status by name.  The items are equinox EnumerationItems (a class shared by

@@ -10,6 +10,7 @@ Where the numbers come from:
 """
 
 import pathlib
+import shutil
 
 import equinox as eqx
 import jax
@@ -175,21 +176,21 @@ def test_time_domain_growth_equals_state_space_eigenvalue(case, table_result, ra
 
 
 def test_lu_needs_flutter_derivatives(tmp_path):
-    text = (CASES / "tacoma-mataich2025.toml").read_text().replace(
-        '"tacoma-mataich2025-derivatives.csv"', repr(str(CSV)).replace("'", '"'))
+    shutil.copy(CSV, tmp_path / CSV.name)  # next to the case: data files stay in the case's folder (issue #30)
+    text = (CASES / "tacoma-mataich2025.toml").read_text()
     start = text.index("[aero.flutter_derivatives]")
     bad = text[:start] + text[text.index("[model]"):]
     (tmp_path / "nofd.toml").write_text(bad)
     with pytest.raises(ValueError, match=r"nofd\.toml: \[model\] name = 'LU'.*\[aero\.flutter_derivatives\]"):
         load_case(tmp_path / "nofd.toml")
     (tmp_path / "lags.toml").write_text(text.replace("n_lags = 3", "n_lags = 0"))
-    with pytest.raises(ValueError, match=r"lags\.toml: \[model\] n_lags = 0: must be >= 1"):
+    with pytest.raises(ValueError, match=r"lags\.toml: \[model\] LU: n_lags = 0: must be >= 1"):
         load_case(tmp_path / "lags.toml")
     (tmp_path / "qs.toml").write_text(text.replace('name = "LU"', 'name = "QS"'))
-    with pytest.raises(ValueError, match=r"qs\.toml: \[model\] n_lags = 3: unknown key for name = 'QS'"):
+    with pytest.raises(ValueError, match=r"qs\.toml: \[model\] QS: n_lags = 3: unknown option of the QS model"):
         load_case(tmp_path / "qs.toml")
     (tmp_path / "ac.toml").write_text(text.replace("n_lags = 3", "aero_centre = [0.0, 0.25, 0.0]"))
-    with pytest.raises(ValueError, match=r"ac\.toml: \[model\] aero_centre = .*unknown key for name = 'LU'"):
+    with pytest.raises(ValueError, match=r"ac\.toml: \[model\] LU: aero_centre = .*unknown option of the LU model"):
         load_case(tmp_path / "ac.toml")
 
 

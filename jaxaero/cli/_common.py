@@ -13,7 +13,8 @@ Exit codes (the same for every command, :func:`exit_code`; ``jaxaero --help`` pr
   (``diverged``, ``nonfinite``, ``out_of_range`` — also a check inside a compiled program that stopped
   it), a root that did not converge (``not_converged``), a flutter frequency outside the
   flutter-derivative table (``k_out_of_range``), a system already unstable at the lowest speed of the
-  sweep (``unstable_at_u_min``: no flutter speed), non-finite sensitivities, failed Monte Carlo members,
+  sweep (``unstable_at_u_min``: no flutter speed), a traced structural input outside its domain
+  (``invalid_input``), non-finite sensitivities, failed Monte Carlo members,
   a reliability analysis that did not converge;
 * **2**: bad input (a flag, a case file), printed without a traceback before any long computation.
 """
@@ -38,6 +39,9 @@ __all__ = [
     "check_positive",
     "check_nonnegative",
     "check_positive_int",
+    "check_size",
+    "MAX_SWEEP",
+    "MAX_SAMPLES",
     "check_output_path",
     "check_plot_path",
     "finite_or_none",
@@ -57,7 +61,7 @@ ANSWER_STATUSES = frozenset({"successful", "no_instability", "static_divergence"
                              "no_equilibrium", "not_periodic", "period_doubling"})  # last three: jaxaero.stability
 #: Status names where the numerics did not deliver the answer (exit 1).
 FAILED_STATUSES = frozenset({"diverged", "nonfinite", "out_of_range", "not_converged", "k_out_of_range",
-                             "unstable_at_u_min"})
+                             "unstable_at_u_min", "invalid_input"})
 
 #: The policy as ``jaxaero --help`` prints it.
 EXIT_POLICY = """exit codes (every command):
@@ -66,7 +70,8 @@ EXIT_POLICY = """exit codes (every command):
   1  the numerics did not deliver it: a run stopped early (diverged, nonfinite, out_of_range, or a check
      inside the compiled program), a root did not converge (not_converged), K_cr outside the
      flutter-derivative table (k_out_of_range), unstable already at the lowest speed searched
-     (unstable_at_u_min), non-finite sensitivities, failed Monte Carlo members, reliability not converged
+     (unstable_at_u_min), a structural input outside its domain (invalid_input), non-finite
+     sensitivities, failed Monte Carlo members, reliability not converged
   2  bad input: a flag or a case file (the message names it), or a usage error"""
 
 
@@ -120,6 +125,22 @@ def check_positive_int(flag: str, value) -> int | None:
         return None
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise CLIError(f"{flag} {value!r}: must be an integer >= 1")
+    return value
+
+
+#: Largest speeds of a seeding sweep (``--n-sweep``): the sweep is compiled as one program whose size
+#: grows with it, so a typing slip (``--n-sweep 100000000``) is refused instead of hanging the compiler.
+MAX_SWEEP = 10_000
+#: Largest sample count of ``--samples``/``--is-samples`` (reliability; buffet has its own memory guard).
+MAX_SAMPLES = 10_000_000
+
+
+def check_size(flag: str, value, lo: int, hi: int, what: str = "") -> int | None:
+    """``value`` (None passes) an integer in [lo, hi] (a size flag, checked before anything is compiled)."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise CLIError(f"{flag} {value!r}: must be an integer in [{lo}, {hi}]" + (f" ({what})" if what else ""))
     return value
 
 

@@ -38,6 +38,7 @@ from ..structure import (
     typical_section,
 )
 from .case import LU_DEFAULT_LAGS, Case, SimulationSpec, WindSpec
+from .paths import read_toml, resolve_data_file
 from .schema import (
     FD_KINDS,
     STATIC_KINDS,
@@ -161,8 +162,7 @@ def _apply_overrides(data: dict, overrides: dict, file: str) -> None:
 def _load_file(path: pathlib.Path, overrides=None) -> Case:
     file = path.name
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+        data = read_toml(path, file)
     except tomllib.TOMLDecodeError as e:
         raise ValueError(f"{file}: invalid TOML: {e}") from None
     except UnicodeDecodeError as e:  # UTF-16, Latin-1 or binary files (issue #15)
@@ -390,8 +390,21 @@ def _sparse_shapes(file, base, fname, n, names):
     ``y{i}, z{i}, theta{i}`` (absent columns are zero; each mode needs at least one)."""
     origin = f"from {file} [structure] mode_shapes_file"
     cols = [f"{c}{i + 1}" for i in range(n) for c in ("y", "z", "theta")]
-    data = read_csv_columns(base / fname, ["x"], cols, origin=origin)
+    try:
+        data = read_csv_columns(base / fname, ["x"], cols, origin=origin)
+    except ValueError as first:  # columns of more modes than frequencies? report the count, not "unknown column"
+        more = [f"{c}{i + 1}" for i in range(n + 64) for c in ("y", "z", "theta")]
+        try:
+            data = read_csv_columns(base / fname, ["x"], more, origin=origin)
+        except ValueError:
+            raise first from None
     where = label(base / fname, origin)
+    in_file = sorted({int(k.lstrip("yzthea")) for k in data if k != "x"})
+    n_file = in_file[-1] if in_file else 0
+    count = (f"[structure] frequency_hz has {n} value(s) ({n} modes) and {label(base / fname)} has columns for "
+             f"{n_file} mode(s) (1 … {n_file})")
+    if n_file > n:  # issue #30: the counts, not "unknown column 'z6'"
+        raise ValueError(f"{file}: {count}: give one frequency (and modal mass, damping ratio) per mode of the file")
     if data["x"].size < 2:
         raise ValueError(f"{where}: column 'x' needs at least 2 nodes, got {data['x'].size}")
     check_increasing(where, "x", data["x"])
@@ -399,7 +412,8 @@ def _sparse_shapes(file, base, fname, n, names):
     for i in range(n):
         if not any(f"{c}{i + 1}" in data for c in ("y", "z", "theta")):
             raise ValueError(f"{where}: mode {i + 1} ({names[i]!r}) has no column: give at least one of "
-                             f"'y{i + 1}', 'z{i + 1}', 'theta{i + 1}' (absent DOF columns are zero)")
+                             f"'y{i + 1}', 'z{i + 1}', 'theta{i + 1}' (absent DOF columns are zero)"
+                             + (f"; {count}" if n_file < n else ""))
     shapes = np.stack([np.stack([data.get(f"{c}{i + 1}", zero) for c in ("y", "z", "theta")], axis=-1)
                        for i in range(n)], axis=-1)  # (nodes, 3, modes)
     return shapes, data["x"]
@@ -451,6 +465,7 @@ def _load_structure(file, base, table):
             st = wrap(file, "structure", ModalStructure, mm, freq, zeta, shapes.T[None], weights=[span])
             return st, _StructureInfo(kind, names, ea)
         fname = sec.string("mode_shapes_file")
+        fname = resolve_data_file(base, fname, f"{file} [structure] mode_shapes_file")
         shapes, x = _sparse_shapes(file, base, fname, n, names)
         mm = _modal_masses(sec, file, n, shapes, trapezoid_weights(x))
         sec.finish(ctx)
@@ -540,6 +555,7 @@ def _load_static(file, base, table, st_info, B):
     axis = _reference_axis(sec, st_info, B, "static coefficients")
     if kind == "table":
         fname = sec.string("file")
+        fname = resolve_data_file(base, fname, f"{file} [aero.static] file")
         extrap = sec.string("extrapolation", default="error", choices=EXTRAPOLATION_POLICIES)
         bc = sec.string("bc_type", default="not-a-knot", choices=SPLINE_BC_TYPES)
         sec.finish(ctx)
@@ -600,6 +616,7 @@ def _load_fd(file, base, table, ctx: _FDContext):
         return _shifted(FlatPlateDerivatives(), axis.shift)
     axis = _reference_axis(sec, ctx.st_info, ctx.B, "flutter derivatives")
     fname = sec.string("file")
+    fname = resolve_data_file(base, fname, f"{file} [{name}] file")
     convention = sec.string("convention", choices=FD_CONVENTIONS)
     x_kind = sec.string("x", default="vstar" if convention == "zasso" else "K", choices=("K", "vstar"))
     extrap = sec.string("extrapolation", default="error", choices=FD_EXTRAPOLATION_POLICIES)
@@ -684,6 +701,7 @@ def _load_wind(file, base, table):
         return WindSpec("turbulent", U, dt=dt, intensity=tuple(map(float, I)), length_scale=tuple(map(float, L)),
                         duration=duration, f_max=f_max, seed=seed)
     fname = sec.string("file")
+    fname = resolve_data_file(base, fname, f"{file} [wind] file")
     sec.finish(ctx)
     origin = f"from {file} [wind] file"
     where = label(base / fname, origin)

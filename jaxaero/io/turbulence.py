@@ -62,7 +62,8 @@ from ..aero.admittance import TabulatedAdmittance
 from ..buffeting import ADMITTANCE_NAMES, TabulatedAdmittanceModel, admittance_from_name
 from ..wind import DavenportCoherence, ExponentialCoherence, KaimalSpectrum, N400Spectrum, VonKarmanSpectrum
 from ..wind.spectra import ComponentSpectra
-from .schema import Section, wrap
+from .paths import resolve_data_file
+from .schema import Section, did_you_mean, wrap
 
 __all__ = [
     "SPECTRUM_KINDS",
@@ -222,6 +223,11 @@ def load_turbulence(file, table) -> TurbulenceSpec:
     comps, iso = [], True
     for n in COMPONENTS:
         if not sec.has(n):
+            other = [k for k in table if k not in COMPONENTS and isinstance(table[k], dict)]
+            if other:  # a misspelt component table, e.g. [turbulence.uu]
+                hint = did_you_mean(other[0], COMPONENTS)
+                raise ValueError(f"{file}: [turbulence.{other[0]}]: unknown section{hint}; valid: "
+                                 + ", ".join(f"[turbulence.{c}]" for c in COMPONENTS))
             raise ValueError(f"{file}: [turbulence.{n}]: required section is missing (give intensity = 0 for an "
                              "unused component)")
         c = Section(file, f"turbulence.{n}", table[n])
@@ -273,6 +279,7 @@ def load_admittance(file, base, table) -> AdmittanceSpec:
         label = kind if kind == "unit" else f"{kind} on {rows}"
         return AdmittanceSpec(kind, adm, (), label)
     fname = sec.string("file")
+    fname = resolve_data_file(base, fname, f"{file} [aero.admittance] file")
     x = sec.string("x", choices=("K", "fhat", "k"))
     convention = sec.string("convention", choices=("amplitude", "squared"))
     td = sec.string("time_dependence", choices=("exp(+iwt)", "exp(-iwt)")) if convention == "amplitude" else None
@@ -298,6 +305,7 @@ def load_admittance(file, base, table) -> AdmittanceSpec:
                 if not all(has):
                     continue
                 v = data[f"{p}_re"] + 1j * data[f"{p}_im"]
+                _check_admittance_size(where, f"{p}_re/{p}_im", np.abs(v), x, xv, MAX_ADMITTANCE, "|chi|")
                 vals[:, i, j] = np.conj(v) if td == "exp(-iwt)" else v
             else:
                 if p not in data:
@@ -306,6 +314,7 @@ def load_admittance(file, base, table) -> AdmittanceSpec:
                     k = int(np.argmax(data[p] < 0))
                     raise ValueError(f"{where}: column {p!r}: |chi|^2 must be >= 0, got {float(data[p][k])!r} "
                                      f"at {x} = {float(xv[k])!r}")
+                _check_admittance_size(where, p, data[p], x, xv, MAX_ADMITTANCE**2, "|chi|^2")
                 vals[:, i, j] = np.sqrt(data[p])
             pairs.append(p)
     if not pairs:
@@ -314,6 +323,21 @@ def load_admittance(file, base, table) -> AdmittanceSpec:
     adm = TabulatedAdmittanceModel(tab)
     label = f"table {fname} ({convention}; {', '.join(pairs)}; other pairs chi = 1)"
     return AdmittanceSpec("table", adm, tuple(pairs), label)
+
+
+#: Largest |χ| accepted from an admittance table: measured admittances are of order 1 (|χ| ≤ 1 for the
+#: Sears and Davenport functions, peaks up to about 2 for bluff sections); a larger value is a unit or
+#: column mistake that would scale the buffeting forces silently (issue #30 item 6).
+MAX_ADMITTANCE = 10.0
+
+
+def _check_admittance_size(where, column, mag, x, xv, bound, what):
+    big = ~(np.abs(mag) <= bound)
+    if big.any():
+        k = int(np.argmax(big))
+        raise ValueError(f"{where}: column {column}: {what} = {float(mag[k]):.6g} at {x} = {float(xv[k])!r} is above "
+                         f"{bound:g}: not a plausible aerodynamic admittance (|chi| <= {MAX_ADMITTANCE:g}); check the "
+                         "units and the columns")
 
 
 def load_self_excited(file, table) -> str:
@@ -329,7 +353,7 @@ def node_coordinates(base, table) -> np.ndarray | None:
     ``x`` column, already validated by the structure loader), else None."""
     if not isinstance(table, dict) or table.get("kind") != "modal" or "mode_shapes_file" not in table:
         return None
-    path = base / table["mode_shapes_file"]
+    path = resolve_data_file(base, table["mode_shapes_file"], "[structure] mode_shapes_file")
     with open(path, newline="", encoding="utf-8") as fh:
         header = next(r for r in csv.reader(fh) if r and r[0].strip() and not r[0].strip().startswith("#"))
     cols = [h.strip() for h in header]
