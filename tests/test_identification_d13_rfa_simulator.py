@@ -184,7 +184,7 @@ def test_helpers_bad_input_and_entry_round_trip():
         rfa_params(flat_plate_jones(), rows=(1, 1))
     with pytest.raises(ValueError, match=r"n_lags must be an int"):
         initial_rfa([0.1, 1.0], 0)
-    rec = forced_motion_record(_multisine(2, [0.5], 0.01), np.zeros((20, 3)), U=U, alpha=0.05, dt=0.01,
+    rec = forced_motion_record(_multisine(2, [0.5], 0.01), np.ones((20, 3)), U=U, alpha=0.05, dt=0.01,
                                alpha_static=0.02, components=(2,))
     ws = rec.wind.evaluate(0.13)
     np.testing.assert_allclose(math.atan2(float(ws.w), float(ws.U)), 0.03, rtol=1e-12)  # α_LF − alpha_static

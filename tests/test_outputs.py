@@ -370,7 +370,8 @@ def test_docs_site_has_no_raw_roles(tmp_path):
                          capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-2000:]
     pages = list((site / "api").rglob("*.html"))
-    assert len(pages) == 10
+    nav_api = re.findall(r"^\s*- [^:]+: api/(\w+)\.md\s*$", (ROOT / "mkdocs.yml").read_text(), re.M)
+    assert len(pages) == len(nav_api) >= 10  # every API page of the nav was built
     raw = {str(p.relative_to(site)): len(re.findall(RAW_ROLE, p.read_text(encoding="utf-8")))
            for p in site.rglob("*.html")}
     assert sum(raw.values()) == 0, {k: v for k, v in raw.items() if v}

@@ -138,9 +138,12 @@ def _check_mc_length(args):
     in memory is refused naming the flags, not a ``RESOURCE_EXHAUSTED`` traceback from XLA)."""
     from ..simulate import MAX_STEPS
 
-    n_steps = (args.duration + args.transient) / args.dt
+    # the default start-up (--transient not given) is decided later from the decay times; the record alone
+    # already decides whether the run fits
+    transient = 0.0 if args.transient is None else args.transient
+    n_steps = (args.duration + transient) / args.dt
     if n_steps > MAX_STEPS:
-        raise CLIError(f"--duration {args.duration:g} s + --transient {args.transient:g} s at --dt {args.dt:g} s = "
+        raise CLIError(f"--duration {args.duration:g} s + --transient {transient:g} s at --dt {args.dt:g} s = "
                        f"{n_steps:.3g} steps, more than the {MAX_STEPS} steps of one run")
 
 
