@@ -67,6 +67,7 @@ COMMANDS = {
     "flutter": "flutter",
     "buffet": "buffet",
     "reliability": "reliability",
+    "fit": "fit",
 }
 
 

@@ -69,6 +69,7 @@ __all__ = [
     "names",
     "build_model",
     "validate_options",
+    "validate_uncertainty",
     "model_options",
     "describe",
     "self_excited_plus_lst",
@@ -392,6 +393,10 @@ def validate_options(name: str, table: Mapping | None, where: str = "model", *, 
     table.pop("name", None)
     valid = spec.option_names
     out = {}
+    # [model.uncertainty] (issue #27, written by `jaxaero fit`): the fitted parameters' Gaussian, valid for
+    # every model and kept as given (checked by validate_uncertainty); builders never read it.
+    if "uncertainty" in table and "uncertainty" not in valid:
+        out["uncertainty"] = validate_uncertainty(table.pop("uncertainty"), spec.name, where)
     for key in table:
         if key not in valid:
             listing = ", ".join(valid) if valid else "none"
@@ -413,6 +418,36 @@ def validate_options(name: str, table: Mapping | None, where: str = "model", *, 
         elif complete:
             out[o.name] = o.default
     return out
+
+
+def validate_uncertainty(table, model: str, where: str = "model") -> dict:
+    """A ``[model.uncertainty]`` table checked: ``names`` (m option entries, e.g. ``"beta[2,6]"``),
+    ``mean`` (m,) and ``covariance`` (m, m) symmetric with a non-negative diagonal (``inf`` allowed on
+    the diagonal of a parameter the fit could not identify); other keys (``rank``, ``s2``, …) kept."""
+    def fail(problem):
+        raise ValueError(f"{where}: [model.uncertainty] of {model}: {problem}")
+
+    if not isinstance(table, Mapping):
+        fail("expected a table with names, mean and covariance")
+    t = dict(table)
+    for key in ("names", "mean", "covariance"):
+        if key not in t:
+            fail(f"{key}: required key missing")
+    names_ = t["names"]
+    if not isinstance(names_, list) or not all(isinstance(n, str) for n in names_) or not names_:
+        fail(f"names = {names_!r}: expected a non-empty list of strings")
+    m = len(names_)
+    try:
+        mean = np.asarray(t["mean"], dtype=float)
+        cov = np.asarray(t["covariance"], dtype=float)
+    except (TypeError, ValueError):
+        fail("mean and covariance must be numbers")
+    if mean.shape != (m,) or cov.shape != (m, m):
+        fail(f"expected mean ({m},) and covariance ({m}, {m}) for {m} names, got {mean.shape} and {cov.shape}")
+    if not np.all(np.isfinite(mean)) or np.any(np.isnan(cov)) or np.any(np.diag(cov) < 0):
+        fail("mean must be finite and the covariance's diagonal >= 0")
+    t["mean"], t["covariance"] = mean, cov
+    return t
 
 
 def model_options(name: str, model) -> dict:
