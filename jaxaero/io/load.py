@@ -597,6 +597,10 @@ def _load_fd(file, base, table, ctx: _FDContext):
         sec.finish(" for kind = 'flat-plate'")
         return _shifted(FlatPlateDerivatives(), axis.shift)
     axis = _reference_axis(sec, ctx.st_info, ctx.B, "flutter derivatives")
+    if kind == "points":  # measured points, one grid per derivative (issue #27): jaxaero.io.fd_points
+        from .fd_points import read_points_section
+
+        return _shifted(read_points_section(file, base, sec), axis.shift)
     fname = sec.string("file")
     convention = sec.string("convention", choices=FD_CONVENTIONS)
     x_kind = sec.string("x", default="vstar" if convention == "zasso" else "K", choices=("K", "vstar"))

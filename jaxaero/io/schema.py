@@ -17,7 +17,7 @@ __all__ = ["Section", "wrap", "did_you_mean", "TOP_LEVEL", "STRUCTURE_KINDS", "S
 
 STRUCTURE_KINDS = ("section", "modal", "matrix", "typical-section")
 STATIC_KINDS = ("table", "polynomial", "linear")
-FD_KINDS = ("flat-plate", "table", "quasi-steady")
+FD_KINDS = ("flat-plate", "table", "quasi-steady", "points")  # points: jaxaero.io.fd_points (#27)
 WIND_KINDS = ("steady", "harmonic", "timeseries", "turbulent")
 TOP_LEVEL = ("case", "deck", "structure", "aero", "model", "models", "wind", "simulation", "turbulence", "reliability")
 
