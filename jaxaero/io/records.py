@@ -223,19 +223,19 @@ def read_record(path, kind: str, origin: str = "") -> MeasuredRecord:
         bad = ~np.isfinite(cols[h])
         if bad.any():
             i = int(np.argmax(bad))
-            raise ValueError(f"{where}: column {h!r}, {row} {lines[i]}: {cols[h][i]!r} is not a finite number")
+            raise ValueError(f"{where}: column {h!r}, {row} {lines[i]}: {float(cols[h][i])!r} is not a finite number")
     t = cols["t"]
     d = np.diff(t)
     if np.any(d <= 0):
         i = int(np.argmax(d <= 0))
-        raise ValueError(f"{where}: column 't', {row} {lines[i + 1]}: time {t[i + 1]!r} s does not increase "
-                         f"(previous {row} {lines[i]}: {t[i]!r} s); time must be strictly increasing")
+        raise ValueError(f"{where}: column 't', {row} {lines[i + 1]}: time {float(t[i + 1])!r} s does not increase "
+                         f"(previous {row} {lines[i]}: {float(t[i])!r} s); time must be strictly increasing")
     dt = float((t[-1] - t[0]) / (t.size - 1))
     dev = np.abs(d - dt)
     if np.max(dev) > 1e-6 * dt:
         i = int(np.argmax(dev))
-        raise ValueError(f"{where}: column 't', {row} {lines[i + 1]}: step {d[i]!r} s differs from the mean step "
-                         f"{dt!r} s (non-uniform sampling; resample the record uniformly)")
+        raise ValueError(f"{where}: column 't', {row} {lines[i + 1]}: step {float(d[i])!r} s differs from the "
+                         f"mean step {dt!r} s (non-uniform sampling; resample the record uniformly)")
     cols = dict(cols)
     cols["t"] = t - t[0]
     return MeasuredRecord(cols, dt, where)
@@ -347,7 +347,7 @@ def load_campaign(path) -> Campaign:
         raise ValueError(f"{file}: no [[record]] tables: a campaign lists at least one record")
     out, names = [], set()
     for i, table in enumerate(recs, start=1):
-        sec = Section(file, f"[record] {i}", table)
+        sec = Section(file, f"record #{i}", table)
         fname = sec.string("file")
         kind = sec.string("kind", choices=RECORD_KINDS)
         U = sec.number("U", positive=True)
