@@ -1,0 +1,177 @@
+"""``jaxaero fit`` (issue #27): wind-tunnel records → fitted model with its uncertainty → a case file.
+
+References: the embedded demo campaign ``diana-demo-campaign`` is synthetic, made by
+``scripts/make_demo_campaign.py`` from the ``diana2010-section`` DIANA model — β_M3 = −0.6, β_M7 = −200,
+c_M = 2 (the case file's values) — with white noise of known level, so the fit started elsewhere must
+return those values within its stated 95 % intervals (a 5 % event per parameter; the slow test checks
+the coverage over noise replicates).  The CLI is a front end of ``fit_through_simulator``: the same
+records and parameters through the Python API must give the same numbers, and the written case must
+load back with exactly the fitted model and its ``[model.uncertainty]``.
+"""
+
+import json
+import math
+
+import jax
+import numpy as np
+import pytest
+
+from jaxaero.cli import main
+from jaxaero.io import load_case
+
+jax.config.update("jax_enable_x64", True)
+
+TRUTH = {"beta[2,2]": -0.6, "beta[2,6]": -200.0, "element_damping[2]": 2.0}
+FREE = "beta[2,2]=-0.3,beta[2,6]=-100,element_damping[2]=1"
+
+
+@pytest.fixture(scope="module")
+def demo_fit(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fit")
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(["fit", "diana-demo-campaign", "--free", FREE, "--out", str(out / "fitted"), "--json",
+                     "--plot", str(out / "fit.png")])
+    return code, json.loads(buf.getvalue()), out
+
+
+def test_demo_fit_recovers_the_generating_parameters_within_their_intervals(demo_fit):
+    code, res, _ = demo_fit
+    assert code == 0 and res["status"] == "successful"
+    assert res["rank"] == res["n_free"] == 3
+    assert set(res["parameters"]) == set(TRUTH)
+    for name, truth in TRUTH.items():
+        p = res["parameters"][name]
+        lo, hi = p["interval"]
+        assert lo < truth < hi, (name, p)
+        np.testing.assert_allclose([lo, hi], [p["value"] - 1.959964 * p["std"], p["value"] + 1.959964 * p["std"]],
+                                   rtol=1e-6)
+        assert p["identified"] and p["unit"] == "-"
+    assert [r["name"] for r in res["records"]] == ["torsion 1 deg", "torsion 2 deg", "torsion 3 deg", "heave 30 mm"]
+    for r in res["records"]:
+        assert set(r["r2"]) == {"D", "L", "M"}
+        assert r["r2"]["M"] > 0.99 and r["r2"]["L"] > 0.99
+        # the residual RMS is the generating noise (0.01, 0.05, 0.01): 300 samples, ±15 % is > 3 sd
+        np.testing.assert_allclose([r["rms"][c] for c in "DLM"], [0.01, 0.05, 0.01], rtol=0.15)
+
+
+def test_plot_and_fit_json_are_written(demo_fit):
+    _, res, out = demo_fit
+    assert (out / "fit.png").stat().st_size > 1000
+    saved = json.loads((out / "fitted" / "fit.json").read_text())
+    assert saved["parameters"] == res["parameters"]
+
+
+def test_fitted_case_round_trips_and_matches_the_python_fit(demo_fit):
+    from identification.simulator import fit_through_simulator
+    from identification.transforms import Free
+    from jaxaero.cli.fit import campaign_path, parse_free
+    from jaxaero.io.records import build_records, load_campaign
+
+    _, res, out = demo_fit
+    path = out / "fitted" / "diana2010-section-fit.toml"
+    assert res["fitted_case"] == str(path)
+    case = load_case(path)
+    unc = case.model_options["uncertainty"]
+    assert unc["names"] == list(TRUTH)
+    np.testing.assert_array_equal(unc["mean"], [res["parameters"][n]["value"] for n in TRUTH])
+    cov = np.asarray(unc["covariance"])
+    np.testing.assert_allclose(np.sqrt(np.diag(cov)), [res["parameters"][n]["std"] for n in TRUTH], rtol=1e-12)
+    np.testing.assert_allclose(cov, cov.T, rtol=1e-12)
+    model = case.force_model()
+    assert float(model.beta[2, 2]) == res["parameters"]["beta[2,2]"]["value"]
+    assert float(model.element_damping[2]) == res["parameters"]["element_damping[2]"]["value"]
+    # every other option is the original case's
+    orig = load_case("diana2010-section").force_model()
+    assert float(model.psi_threshold) == float(orig.psi_threshold)
+    np.testing.assert_array_equal(np.asarray(model.beta)[:2], np.asarray(orig.beta)[:2])
+    # the Python fit of the same records and parameters
+    base = load_case("diana2010-section")
+    _, start = parse_free(FREE, "DIANA", base.force_model())
+    records, _ = build_records(load_campaign(campaign_path("diana-demo-campaign")), base, start)
+    mask_b = np.zeros((3, 7), bool)
+    mask_b[2, 2] = mask_b[2, 6] = True
+    fit = fit_through_simulator(start, records, {"beta": Free(mask=mask_b),
+                                                 "element_damping": Free(mask=np.array([False, False, True]))})
+    np.testing.assert_allclose(np.asarray(fit.target.beta), np.asarray(model.beta), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(fit.target.element_damping), np.asarray(model.element_damping), rtol=1e-10)
+    np.testing.assert_allclose(fit.covariance, cov, rtol=1e-6, atol=1e-14)
+    # saving the loaded fitted case again keeps the uncertainty block (a second round trip)
+    from jaxaero.io import save_case
+
+    again = load_case(save_case(case, out / "again"))
+    np.testing.assert_array_equal(np.asarray(again.model_options["uncertainty"]["covariance"]), cov)
+
+
+def test_parse_free_entries_and_start_values():
+    from jaxaero.cli.fit import parse_free
+
+    model = load_case("diana2010-section").force_model()
+    entries, start = parse_free("beta[2,2]=-0.3, element_damping, psi_threshold=0.09", "DIANA", model)
+    assert [e[0] for e in entries] == ["beta[2,2]", "element_damping[0]", "element_damping[1]",
+                                       "element_damping[2]", "psi_threshold"]
+    assert entries[-1][3] == "rad"
+    assert float(start.beta[2, 2]) == -0.3 and float(start.psi_threshold) == 0.09
+    assert float(start.beta[2, 6]) == -200.0  # untouched
+
+
+@pytest.mark.parametrize("free,match", [
+    ("betta[2,2]", "'betta' is not an option of the DIANA model"),
+    ("beta[3,0]", "index \\[3, 0\\] outside the shape \\(3, 7\\)"),
+    ("beta[2]", "outside the shape"),
+    ("psi_threshold[0]", "psi_threshold is a scalar"),
+    ("mode", "not a fitted array field"),
+    ("beta[2,2],beta[2,2]", "beta\\[2,2\\] is named twice"),
+    ("beta=1", "a start value needs one entry"),
+    ("beta[2,2]=abc", "start 'abc' is not a number"),
+    ("beta[2,2", "expected NAME"),
+])
+def test_bad_free_flags_are_input_errors(free, match, capsys):
+    code = main(["fit", "diana-demo-campaign", "--free", free])
+    assert code == 2
+    assert __import__("re").search(match, capsys.readouterr().err)
+
+
+def test_bad_campaign_and_case_are_input_errors(tmp_path, capsys):
+    assert main(["fit", str(tmp_path / "none.toml"), "--free", "beta[2,2]"]) == 2
+    assert "no such file nor embedded campaign" in capsys.readouterr().err
+    (tmp_path / "r.csv").write_text("t,theta,M\n0,0,1\n0.1,0.01,1\n0.2,0.02,1\n")
+    (tmp_path / "c.toml").write_text('[[record]]\nfile = "r.csv"\nkind = "forced-motion"\nU = 7.0\nalpha0_deg = 3.5\n')
+    assert main(["fit", str(tmp_path / "c.toml"), "--free", "beta[2,2]"]) == 2
+    assert "names no case" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # 40 noise replicates in one vmapped fit (≈ 1 min on 2 cores)
+def test_interval_coverage_over_noise_replicates():
+    """The stated 95 % intervals cover the generating values in about 95 % of noise replicates: 40
+    replicates × 3 parameters, coverage ≥ 85 % (binomial: P(X < 102 of 120 | p = 0.95) < 1e-3)."""
+    from identification.simulator import fit_replicates
+    from identification.transforms import Free
+    from jaxaero.cli.fit import campaign_path, parse_free
+    from jaxaero.io.records import build_records, load_campaign
+    from jaxaero.simulate import simulate_forced
+
+    case = load_case("diana2010-section")
+    truth_model = case.force_model()
+    _, start = parse_free(FREE, "DIANA", truth_model)
+    records, _ = build_records(load_campaign(campaign_path("diana-demo-campaign")), case, start)
+    noise = np.array([0.01, 0.05, 0.01])
+    rng = np.random.default_rng(11)
+    data = []
+    for r in records:
+        clean = np.asarray(simulate_forced(truth_model, r.motion, r.wind, dt=r.dt, n_steps=r.n_samples).forces)
+        data.append(clean[None] + noise * rng.standard_normal((40, *clean.shape)))
+    mask_b = np.zeros((3, 7), bool)
+    mask_b[2, 2] = mask_b[2, 6] = True
+    reps = fit_replicates(start, records, {"beta": Free(mask=mask_b),
+                                          "element_damping": Free(mask=np.array([False, False, True]))}, data)
+    est = np.stack([reps.values["beta"][:, 2, 2], reps.values["beta"][:, 2, 6], reps.values["element_damping"][:, 2]],
+                   axis=1)
+    sd = np.stack([reps.std["beta"][:, 2, 2], reps.std["beta"][:, 2, 6], reps.std["element_damping"][:, 2]], axis=1)
+    covered = np.abs(est - np.array(list(TRUTH.values()))) < 1.959964 * sd
+    print("coverage", covered.mean(axis=0))
+    assert covered.mean() >= 0.85
+    assert math.isfinite(float(np.max(sd)))
