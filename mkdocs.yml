@@ -63,6 +63,7 @@ nav:
   - How-to:
       - Bring your own FE modes: howto/fe-modes.md
       - Bring wind-tunnel flutter derivatives: howto/wind-tunnel-fds.md
+      - From wind-tunnel records to a flutter check: howto/wind-tunnel-records.md
       - Fit hysteresis loops: howto/hysteresis-loops.md
       - Run an ensemble on GPU or several hosts: howto/ensembles.md
       - Design TMDs and sections with exact gradients: howto/design.md
