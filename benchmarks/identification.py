@@ -28,7 +28,8 @@ Both must reach the same parameters (max |Δ|/sd printed).  Gradient memory: ``m
 the compiled ``jax.grad`` of the record cost through ``simulate_forced`` at n = 10⁴, 10⁵, 10⁶ steps,
 unchecked and with ``checkpoint`` c = √n (the law is printed).  Last line:
 ``RESULT identification fit_seconds=… speedup_vs_scipy=… sim_fit_seconds=… sim_speedup_vs_scipy=…
-grad_mem_gib_1e6=…``.
+grad_mem_gib_1e6=… cli_fit_seconds=…`` (``cli_fit_seconds``: ``jaxaero fit`` on the embedded demo campaign,
+warm, in-process: :func:`cli_fit`).
 
 Run:  python benchmarks/identification.py [--repeat 3] [--quick]  (``--quick``: 1,000 samples per record
 and n ≤ 10⁵ for the memory table — for smoke runs only; the issue's numbers are the full run)
@@ -304,6 +305,33 @@ def simulator_route(repeat, quick):
     return t_sim, t_sp, mem
 
 
+DEMO_FREE = "beta[2,2]=-0.3,beta[2,6]=-100,element_damping[2]=1"
+
+
+def cli_fit(repeat):
+    """``jaxaero fit`` on the embedded demo campaign (4 forced-motion records × 401 samples, 3 DIANA
+    entries; issue #27), in this process: the first call compiles, the best of ``repeat`` warm calls is
+    returned (s) — the whole command: campaign and record files read, case loaded, fit, table printed."""
+    import contextlib
+    import io
+
+    from jaxaero.cli import main as cli
+
+    argv = ["fit", "diana-demo-campaign", "--free", DEMO_FREE]
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli(argv) == 0
+    print(f"jaxaero fit (demo campaign), first call (compiles): {time.perf_counter() - t0:.2f} s")
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert cli(argv) == 0
+        times.append(time.perf_counter() - t0)
+    print(f"jaxaero fit (demo campaign), warm: {min(times):.2f} s")
+    return min(times)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
@@ -345,8 +373,10 @@ def main():
     if abs(cost_jax - cost_sp) > 1e-8 * cost_sp:
         print(f"WARNING: optima differ: {cost_jax} vs {cost_sp}")
     t_sim, t_sp_sim, mem = simulator_route(args.repeat, args.quick)
+    t_cli = cli_fit(args.repeat)
     print(f"RESULT identification fit_seconds={t_jax:.3f} speedup_vs_scipy={t_scipy / t_jax:.2f} "
-          f"sim_fit_seconds={t_sim:.3f} sim_speedup_vs_scipy={t_sp_sim / t_sim:.2f} grad_mem_gib_1e6={mem:.4f}")
+          f"sim_fit_seconds={t_sim:.3f} sim_speedup_vs_scipy={t_sp_sim / t_sim:.2f} grad_mem_gib_1e6={mem:.4f} "
+          f"cli_fit_seconds={t_cli:.3f}")
 
 
 if __name__ == "__main__":

@@ -175,3 +175,30 @@ def test_interval_coverage_over_noise_replicates():
     print("coverage", covered.mean(axis=0))
     assert covered.mean() >= 0.85
     assert math.isfinite(float(np.max(sd)))
+
+
+@pytest.mark.slow  # the coupled simulator with fitted initial states: ≈ 1 min CPU, several minutes under load
+def test_free_decay_campaign_fit_recovers_the_parameters(tmp_path, capsys):
+    """Free decay of the diana2010-section model (its DIANA parameters, from the static equilibrium at
+    U = 7 m/s plus a heave kick) with white noise of 1e-5 m / 1e-6 rad: the coupled fit (model entries and
+    each record's initial modal state) returns β_M3 = −0.6 and c_M = 2 within the 95 % intervals."""
+    from jaxaero.io.records import write_record_csv
+    from jaxaero.simulate import simulate
+    from jaxaero.wind.deterministic import SteadyWind
+
+    case = load_case("diana2010-section")
+    model, st = case.force_model(), case.structure
+    eta_eq = np.asarray(case.simulation.initial_eta)
+    rng = np.random.default_rng(1)
+    n, dt = 201, 0.02
+    res = simulate(st, model, SteadyWind(7.0), dt=dt, n_steps=n, eta0=eta_eq + np.array([0.0, 0.03, 0.0]))
+    q = np.asarray(res.q)[:, 0, :] + rng.standard_normal((n, 3)) * np.array([1e-5, 1e-5, 1e-6])
+    write_record_csv(tmp_path / "r.csv", {"t": np.arange(n) * dt, "y": q[:, 0], "z": q[:, 1], "theta": q[:, 2]})
+    (tmp_path / "c.toml").write_text('[campaign]\ncase = "diana2010-section"\n[[record]]\nfile = "r.csv"\n'
+                                     'kind = "free-decay"\nU = 7.0\nalpha0_deg = 3.5\nnoise = [1e-5, 1e-5, 1e-6]\n')
+    code = main(["fit", str(tmp_path / "c.toml"), "--free", "beta[2,2]=-0.4,element_damping[2]=1.5", "--json"])
+    res = json.loads(capsys.readouterr().out)
+    assert code == 0 and res["status"] == "successful"
+    for name in ("beta[2,2]", "element_damping[2]"):
+        lo, hi = res["parameters"][name]["interval"]
+        assert lo < TRUTH[name] < hi, (name, res["parameters"][name])
