@@ -202,3 +202,41 @@ def test_free_decay_campaign_fit_recovers_the_parameters(tmp_path, capsys):
     for name in ("beta[2,2]", "element_damping[2]"):
         lo, hi = res["parameters"][name]["interval"]
         assert lo < TRUTH[name] < hi, (name, res["parameters"][name])
+
+
+def test_from_fit_inputs_are_the_fitted_gaussian(demo_fit, capsys):
+    """``jaxaero reliability --from-fit``: the fitted entries become Normal inputs with the fit's means,
+    stds and correlations (cov / (σ σᵀ)), targeting the fitted model in its flutter system."""
+    from jaxaero.cli.reliability import _from_fit
+
+    _, res, out = demo_fit
+    case = load_case(out / "fitted" / "diana2010-section-fit.toml")
+    variables, targets, R = _from_fit(case)
+    assert list(variables) == list(TRUTH) and targets["beta[2,6]"] == "model.beta[2,6]"
+    cov = np.asarray(case.model_options["uncertainty"]["covariance"])
+    sd = np.sqrt(np.diag(cov))
+    np.testing.assert_allclose(R, cov / np.outer(sd, sd), rtol=1e-12)
+    assert np.all(np.diag(R) == 1.0) and np.all(np.abs(R) <= 1.0 + 1e-12)
+    for n in TRUTH:
+        assert float(variables[n].mean_) == res["parameters"][n]["value"]
+        np.testing.assert_allclose(float(variables[n].std_), res["parameters"][n]["std"], rtol=1e-12)
+    # a case without [model.uncertainty] is an input error
+    assert main(["reliability", "diana2010-section", "--from-fit", "--wind", "normal:6.5,0.3"]) == 2
+    assert "has no [model.uncertainty]" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # a state-space FORM of the DIANA linearisation: ≈ 35 s CPU
+def test_reliability_from_fit_runs_form_on_the_fitted_model(demo_fit, capsys):
+    """FORM with the fitted Gaussian and a Normal(6.5, 0.3) m/s wind: the fitted stds are tiny, so the
+    wind carries the importance and β = (U_cr − 6.5)/0.3 at the design point, whose U_wind is the fitted
+    model's U_cr (the generating model's is 7.2085 m/s, ``jaxaero flutter diana2010-section``)."""
+    _, _, out = demo_fit
+    code = main(["reliability", str(out / "fitted" / "diana2010-section-fit.toml"), "--from-fit", "--wind",
+                 "normal:6.5,0.3", "--samples", "0", "--is-samples", "0", "--no-sorm", "--u-max", "20",
+                 "--n-sweep", "20", "--json"])
+    res = json.loads(capsys.readouterr().out)
+    assert code == 0 and res["form"]["converged"]
+    u_star = res["form"]["design_point"]["U_wind"]
+    assert abs(u_star - 7.2085) < 0.01
+    assert abs(res["form"]["beta"] - (u_star - 6.5) / 0.3) < 1e-3
+    assert res["form"]["importance"]["U_wind"] > 0.99

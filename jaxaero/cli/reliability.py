@@ -35,6 +35,11 @@ TOML::
     units = "Hz"
     target = "structure.frequency_hz[1]"
 
+``--from-fit`` (a case written by ``jaxaero fit --out``): the fitted entries of ``[model.uncertainty]``
+are Normal random inputs with the fit's correlations (its Laplace posterior), set into the state-space
+flutter system of the fitted model (``jaxaero flutter --method state-space``), alongside ``--random``
+inputs and the wind (the default random frequencies are then not added).
+
 ``--json`` prints ``{"form": {"beta", "pf", "design_point", "importance"}, "sorm": {…}, "monte_carlo":
 {"pf", "ci", "n", "status_counts", …}, "importance_sampling": {…}}``.
 """
@@ -72,6 +77,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--years", type=float, default=50.0, help="reference period of --wind-return, years (50)")
     p.add_argument("--random", action="append", default=None, metavar="NAME=DIST:P1,P2@TARGET",
                    help="a random structural input (repeatable)")
+    p.add_argument("--from-fit", action="store_true",
+                   help="sample the fitted model parameters of the case's [model.uncertainty] (written by jaxaero "
+                        "fit): a correlated Gaussian, on the state-space flutter system of the fitted model")
     p.add_argument("--samples", type=int, default=None, help="Monte Carlo samples (default 10000; 0: none)")
     p.add_argument("--is-samples", type=int, default=2000, help="importance samples (default 2000; 0: none)")
     p.add_argument("--no-sorm", action="store_true", help="skip SORM (no Hessian)")
@@ -148,12 +156,45 @@ def _from_table(name, t, file):
     return _marginal(kind, float(t[a]), float(t[b]), where, f"{kind}:{t[a]},{t[b]}", units), target
 
 
-def _inputs(args, case):
+def _from_fit(case):
+    """The fitted parameters of ``case``'s ``[model.uncertainty]`` (issue #27) as random inputs: Normal
+    marginals (mean, std from the covariance's diagonal), their correlation matrix and their targets
+    ``model.<entry>`` in the fitted model's flutter system."""
+    import numpy as np
+
+    from .. import reliability as rl
+    from ..forces.registry import get
+
+    unc = case.model_options.get("uncertainty")
+    if unc is None:
+        raise CLIError(f"--from-fit: case {case.name!r} has no [model.uncertainty] table (write a fitted case with "
+                       "jaxaero fit … --out DIR)")
+    names, mean = list(unc["names"]), np.asarray(unc["mean"], dtype=float)
+    cov = np.asarray(unc["covariance"], dtype=float)
+    std = np.sqrt(np.diag(cov))
+    spec = get(case.model_name)
+    variables, targets = {}, {}
+    for n, m, sd in zip(names, mean, std):
+        if not (math.isfinite(sd) and sd > 0):
+            raise CLIError(f"--from-fit: {n}: std {sd!r} (the fit did not identify it): cannot sample it")
+        base = n.split("[")[0]
+        unit = spec.option(base).unit if base in spec.option_names else ""
+        variables[n] = rl.Normal(float(m), float(sd), unit)
+        targets[n] = f"model.{n}"
+    R = cov / np.outer(std, std)
+    np.fill_diagonal(R, 1.0)
+    return variables, targets, R
+
+
+def _inputs(args, case, fit=None):
     from .. import reliability as rl
 
     sec = _section(args.case)
     file = str(args.case)
     variables, targets = {}, {}
+    if fit is not None:  # --from-fit: the fitted parameters first (their correlation block), then the others
+        variables.update(fit[0])
+        targets.update(fit[1])
     if args.random:
         for spec in args.random:
             m = re.match(r"^\s*([A-Za-z_]\w*)\s*=\s*([^@]+)@(.+)$", spec)
@@ -167,7 +208,7 @@ def _inputs(args, case):
             if target is None:
                 raise CLIError(f"{file}: [reliability.random.{name}]: needs target (e.g. 'structure.frequency_hz[1]')")
             variables[name], targets[name] = marg, target
-    else:
+    elif fit is None:
         f = [float(v) for v in case.structure.natural_frequencies_hz()]
         for i, fi in enumerate(f):
             variables[f"f{i + 1}"] = rl.Normal(fi, 0.02 * fi, "Hz")
@@ -192,16 +233,20 @@ def _inputs(args, case):
         raise CLIError("--random U_wind: the name U_wind is reserved for the wind speed")
     variables["U_wind"] = wind
     corr = sec.get("correlation") if not args.random else None
-    if corr is not None:
+    m = 0 if fit is None else len(fit[0])
+    if corr is not None or m:
         import numpy as np
 
         n = len(variables)
         R = np.eye(n)
-        c = np.asarray(corr, dtype=float)
-        if c.shape != (n - 1, n - 1):
-            raise CLIError(f"{file}: [reliability] correlation: expected a {n - 1}×{n - 1} matrix (the random "
-                           f"structural inputs, in order), got shape {c.shape}")
-        R[: n - 1, : n - 1] = c
+        if m:
+            R[:m, :m] = fit[2]
+        if corr is not None:
+            c = np.asarray(corr, dtype=float)
+            if c.shape != (n - 1 - m, n - 1 - m):
+                raise CLIError(f"{file}: [reliability] correlation: expected a {n - 1 - m}×{n - 1 - m} matrix (the "
+                               f"random structural inputs, in order), got shape {c.shape}")
+            R[m: n - 1, m: n - 1] = c
         return rl.RandomVector(variables, R), targets
     return rl.RandomVector(variables), targets
 
@@ -225,10 +270,17 @@ def run(args) -> int:
         raise CLIError("--plot: the U_cr distribution needs Monte Carlo samples (--samples > 0)")
     check_plot_path("--plot", args.plot)
     case = load_case_with_overrides(args)
-    if case.flutter_derivatives is None:
-        raise CLIError(f"case {case.name!r} has no flutter derivatives")
-    system = fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)
-    rv, targets = _inputs(args, case)
+    fit = None
+    if args.from_fit:  # the fitted model's own flutter system (its parameters are the random inputs)
+        from .flutter import model_system
+
+        fit = _from_fit(case)
+        system = model_system(case.structure, case.force_model())
+    elif case.flutter_derivatives is None:
+        raise CLIError(f"case {case.name!r} has no flutter derivatives (a fitted case: --from-fit)")
+    else:
+        system = fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)
+    rv, targets = _inputs(args, case, fit)
     ls = rl.FlutterLimitState(system, rv, targets, "U_wind", U_max=args.u_max, n_sweep=args.n_sweep)
     f = rl.form(ls)
     out = {"case": case.name, "variables": rv.describe(), "targets": targets,

@@ -20,8 +20,9 @@ Per-sample outcome (:class:`Outcome`): the flutter status is mapped to a capacit
 * ``not_converged``, ``nonfinite``: undetermined (g = NaN), counted separately by the estimators.
 
 ``targets`` maps a random variable name to a path in the system: ``"structure.frequency_hz[1]"`` sets
-entry 1 of that array to the value; a trailing ``*`` (``"structure.modal_mass*"``) multiplies the array
-(or the indexed entry) by the value instead (a random factor).  Units are those of the target field
+entry 1 of that array to the value (``"model.beta[2,6]"``: an entry of a 2-D array); a trailing ``*``
+(``"structure.modal_mass*"``) multiplies the array (or the indexed entry) by the value instead (a random
+factor).  Units are those of the target field
 (Hz, kg or kg·m² per metre for a section, damping ratio –, …).
 """
 
@@ -92,7 +93,7 @@ class LimitState(AbstractLimitState):
         return Outcome(g, jnp.nan * g, jnp.nan * g, jnp.where(finite, 0, 1), out)
 
 
-_PATH = re.compile(r"^([A-Za-z_][\w.]*?)(?:\[(\d+)\])?(\*)?$")
+_PATH = re.compile(r"^([A-Za-z_][\w.]*?)(?:\[(\d+(?:\s*,\s*\d+)*)\])?(\*)?$")
 
 
 def _parse_target(name, path):
@@ -101,7 +102,9 @@ def _parse_target(name, path):
         raise ValueError(f"FlutterLimitState.targets[{name!r}]: cannot parse path {path!r} "
                          "(expected e.g. 'structure.frequency_hz[1]' or 'structure.modal_mass*')")
     attrs = tuple(m.group(1).split("."))
-    index = None if m.group(2) is None else int(m.group(2))
+    index = None if m.group(2) is None else tuple(int(i) for i in m.group(2).split(","))
+    if index is not None and len(index) == 1:
+        index = index[0]
     return attrs, index, m.group(3) == "*"
 
 
@@ -157,7 +160,10 @@ class FlutterLimitState(AbstractLimitState):
             except AttributeError:
                 raise ValueError(f"FlutterLimitState.targets[{name!r}]: {type(system).__name__} has no "
                                  f"{'.'.join(attrs)!r}") from None
-            if index is not None and not (0 <= index < jnp.size(leaf)):
+            shape = jnp.shape(leaf)
+            in_range = index is None or ((0 <= index < jnp.size(leaf)) if isinstance(index, int) else (
+                len(index) == len(shape) and all(0 <= i < n for i, n in zip(index, shape))))
+            if not in_range:
                 raise ValueError(f"FlutterLimitState.targets[{name!r}]: index {index} out of range for "
                                  f"{'.'.join(attrs)} of shape {jnp.shape(leaf)}")
             parsed.append((name, attrs, index, scale))
