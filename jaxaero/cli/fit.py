@@ -30,6 +30,7 @@ and the residual spectra (needs matplotlib).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import pathlib
@@ -246,6 +247,9 @@ def run(args) -> int:
                        "campaign": camp.name, "method": "Gauss-Newton (Laplace) covariance at the optimum, "
                        "scaled by the residual variance (identification.simulator)"}
         new = case.with_model(model_name, model=fitted, uncertainty=uncertainty)
+        # the fitted model's own [models.NAME] table (the start, when --model named another model) is stale
+        new = dataclasses.replace(new, other_model_options={k: v for k, v in new.other_model_options.items()
+                                                            if k != model_name})
         out = pathlib.Path(args.out)
         path = save_case(new, out, name=f"{case.name}-fit", overwrite=True)
         result["fitted_case"] = str(path)
