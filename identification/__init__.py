@@ -29,6 +29,7 @@ from . import (
     d10,
     d13,
     derivatives,
+    design,
     fit,
     free_decay,
     loops,
@@ -40,6 +41,7 @@ from . import (
     transforms,
 )
 from .derivatives import extract_admittances, extract_flutter_derivatives, harmonic_fit
+from .design import DesignResult, design_experiment, fisher_information
 from .fit import MinimiseResult, least_squares_covariance, minimise
 from .loops import (
     LoopFitResult,
@@ -81,6 +83,9 @@ from .simulator import (
 from .transforms import Bounded, Free, Increasing, Positive
 
 __all__ = [
+    "DesignResult",
+    "design_experiment",
+    "fisher_information",
     "fit",
     "loops",
     "polynomials",
@@ -111,6 +116,7 @@ __all__ = [
     "fit_bivariate",
     "fit_univariate",
     "derivatives",
+    "design",
     "rheology",
     "extract_admittances",
     "extract_flutter_derivatives",
