@@ -28,8 +28,9 @@ Both must reach the same parameters (max |Δ|/sd printed).  Gradient memory: ``m
 the compiled ``jax.grad`` of the record cost through ``simulate_forced`` at n = 10⁴, 10⁵, 10⁶ steps,
 unchecked and with ``checkpoint`` c = √n (the law is printed).  Last line:
 ``RESULT identification fit_seconds=… speedup_vs_scipy=… sim_fit_seconds=… sim_speedup_vs_scipy=…
-grad_mem_gib_1e6=… cli_fit_seconds=…`` (``cli_fit_seconds``: ``jaxaero fit`` on the embedded demo campaign,
-warm, in-process: :func:`cli_fit`).
+grad_mem_gib_1e6=… cli_fit_seconds=… design_scatter_ratio=…`` (``cli_fit_seconds``: ``jaxaero fit`` on the
+embedded demo campaign, warm, in-process: :func:`cli_fit`; ``design_scatter_ratio``: designed over naive
+replicate std of the ψ threshold, :func:`design_scatter`).
 
 Run:  python benchmarks/identification.py [--repeat 3] [--quick]  (``--quick``: 1,000 samples per record
 and n ≤ 10⁵ for the memory table — for smoke runs only; the issue's numbers are the full run)
@@ -332,6 +333,48 @@ def cli_fit(repeat):
     return min(times)
 
 
+def design_scatter(n_replicates=30):
+    """Designed over naive replicate std of D10's ψ threshold (issue #27): the diana2010-section DIANA
+    model with smooth gates, β_M3, c_M and ψ_threshold free; 3 of 8 torsional tests (A = 0.75 … 3.5°,
+    U = 7 m/s, f = 1 Hz, 301 samples) chosen by ``identification.design_experiment`` (D-optimal) versus
+    the evenly spread {1°, 2°, 3°}; ``n_replicates`` noise replicates of each fitted through the
+    simulator (``fit_replicates``).  Returns std(designed)/std(naive) (< 1: the design helps)."""
+    from identification.design import design_experiment
+    from identification.simulator import fit_replicates
+    from jaxaero.io import load_case
+
+    truth = load_case("diana2010-section", ['model.mode="smooth"']).force_model()
+    off = math.radians(3.5) - float(truth.alpha0)
+    n, amps, sig = 301, [0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 3.5], np.array([0.01, 0.05, 0.01])
+
+    def rec(a, forces=None):
+        mot = HarmonicMotion(1.0, [0.0, 0.0, math.radians(a)], mean=(0.0, 0.0, off))
+        return ForcedMotionRecord(mot, SteadyWind(7.0), np.zeros((n, 3)) if forces is None else forces, dt=0.01,
+                                  discard=100, sigma=sig, name=f"A{a}")
+
+    mask = np.zeros((3, 7), bool)
+    mask[2, 2] = True
+    th = float(truth.psi_threshold)
+    params = {"beta": Free(mask=mask), "element_damping": Free(mask=np.array([False, False, True])),
+              "psi_threshold": Bounded(th - 0.02, th + 0.02)}
+    design = design_experiment(truth, [rec(a) for a in amps], params, 3)
+    start = eqx.tree_at(lambda m: m.psi_threshold, truth, truth.psi_threshold + 0.003)
+    rng = np.random.default_rng(5)
+    scatter = {}
+    for label, idx in (("naive", [1, 4, 6]), ("designed", list(design.indices))):
+        recs, data = [], []
+        for i in idx:
+            clean = np.asarray(simulate_forced(truth, rec(amps[i]).motion, SteadyWind(7.0), dt=0.01, n_steps=n).forces)
+            recs.append(rec(amps[i], clean))
+            data.append(clean[None] + sig * rng.standard_normal((n_replicates, n, 3)))
+        scatter[label] = float(np.std(fit_replicates(start, recs, params, data).values["psi_threshold"]))
+    ratio = scatter["designed"] / scatter["naive"]
+    print(f"design of experiments: designed tests {[amps[i] for i in design.indices]} deg vs naive [1, 2, 3] deg; "
+          f"replicate std of psi_threshold {scatter['designed']:.3g} vs {scatter['naive']:.3g} rad "
+          f"(ratio {ratio:.3f}, {n_replicates} replicates)")
+    return ratio
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
@@ -374,9 +417,10 @@ def main():
         print(f"WARNING: optima differ: {cost_jax} vs {cost_sp}")
     t_sim, t_sp_sim, mem = simulator_route(args.repeat, args.quick)
     t_cli = cli_fit(args.repeat)
+    ratio = design_scatter()
     print(f"RESULT identification fit_seconds={t_jax:.3f} speedup_vs_scipy={t_scipy / t_jax:.2f} "
           f"sim_fit_seconds={t_sim:.3f} sim_speedup_vs_scipy={t_sp_sim / t_sim:.2f} grad_mem_gib_1e6={mem:.4f} "
-          f"cli_fit_seconds={t_cli:.3f}")
+          f"cli_fit_seconds={t_cli:.3f} design_scatter_ratio={ratio:.3f}")
 
 
 if __name__ == "__main__":

@@ -92,3 +92,49 @@ def test_design_input_errors(setup):
         design_experiment(model, cands, PARAMS, 6)
     with pytest.raises(ValueError, match="criterion = 'E'"):
         design_experiment(model, cands, PARAMS, 2, criterion="E")
+
+
+@pytest.mark.slow  # two vmapped replicate fits of 30 noise replicates (≈ 40 s on 2 cores)
+def test_designed_campaign_has_smaller_threshold_scatter_than_the_naive_one():
+    """D10's weakly identified ψ threshold (smooth gates), with β_M3 and c_M: 3 of 8 torsional tests
+    (A = 0.75 … 3.5°) chosen D-optimally versus the naive evenly spread {1°, 2°, 3°}; 30 noise replicates
+    of each campaign fitted through the simulator (Monte Carlo, not the Fisher matrix): the designed
+    campaign's replicate std of ψ_threshold is clearly smaller (measured 9.5e-6 vs 2.1e-5 rad; the
+    Fisher matrices predict 8.8e-6 vs 2.4e-5).  The bound 0.7 leaves room for the ±13 % sampling error of
+    a 30-replicate std."""
+    import equinox as eqx
+
+    from identification.simulator import fit_replicates
+    from identification.transforms import Bounded
+    from jaxaero.simulate import simulate_forced
+
+    truth = load_case("diana2010-section", ['model.mode="smooth"']).force_model()
+    off = math.radians(3.5) - float(truth.alpha0)
+    n, amps = 301, [0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 3.5]
+
+    def rec(a, forces=None):
+        mot = HarmonicMotion(1.0, [0.0, 0.0, math.radians(a)], mean=(0.0, 0.0, off))
+        return ForcedMotionRecord(mot, SteadyWind(7.0), np.zeros((n, 3)) if forces is None else forces, dt=0.01,
+                                  discard=100, sigma=SIGMA, name=f"A{a}")
+
+    mask = np.zeros((3, 7), bool)
+    mask[2, 2] = True
+    th = float(truth.psi_threshold)
+    params = {"beta": Free(mask=mask), "element_damping": Free(mask=np.array([False, False, True])),
+              "psi_threshold": Bounded(th - 0.02, th + 0.02)}
+    design = design_experiment(truth, [rec(a) for a in amps], params, 3)
+    naive = [amps.index(a) for a in (1.0, 2.0, 3.0)]
+    assert design.score > design_criterion(design.candidate_fisher[naive].sum(axis=0), "D")
+    start = eqx.tree_at(lambda m: m.psi_threshold, truth, truth.psi_threshold + 0.003)
+    rng = np.random.default_rng(5)
+    scatter = {}
+    for label, idx in (("naive", naive), ("design", list(design.indices))):
+        recs, data = [], []
+        for i in idx:
+            clean = np.asarray(simulate_forced(truth, rec(amps[i]).motion, SteadyWind(7.0), dt=0.01, n_steps=n).forces)
+            recs.append(rec(amps[i], clean))
+            data.append(clean[None] + SIGMA * rng.standard_normal((30, n, 3)))
+        reps = fit_replicates(start, recs, params, data)
+        scatter[label] = float(np.std(reps.values["psi_threshold"]))
+    print("designed", [amps[i] for i in design.indices], scatter)
+    assert scatter["design"] < 0.7 * scatter["naive"]
