@@ -68,7 +68,7 @@ def main() -> None:
             f"{name}: synthetic forced-motion record of the diana2010-section DIANA model "
             f"(scripts/make_demo_campaign.py), U = {U} m/s, mean angle {THETA_M_DEG} deg, f = {f} Hz; "
             f"noise std D, L, M = {NOISE.tolist()}"))
-        entries.append((name, fname))
+        entries.append((name, fname, f))
     lines = [
         "# Demo campaign (issue #27): synthetic forced-motion records of the diana2010-section DIANA model with",
         "# known noise, written by scripts/make_demo_campaign.py. `jaxaero fit diana-demo-campaign --free ...`",
@@ -80,10 +80,10 @@ def main() -> None:
         'case = "diana2010-section"',
         "",
     ]
-    for name, fname in entries:
+    for name, fname, f in entries:
         lines += ["[[record]]", f'file = "{fname}"', 'kind = "forced-motion"', f"U = {U}",
                   f"alpha0_deg = {THETA_M_DEG}", f'name = "{name}"', "B = 1.0", "rho = 1.225",
-                  f"noise = {NOISE.tolist()}", "discard_s = 1.0", ""]
+                  f"noise = {NOISE.tolist()}", "discard_s = 1.0", f"frequency_hz = {f}", ""]
     (OUT / "campaign.toml").write_text("\n".join(lines), encoding="utf-8")
     print(f"wrote {len(entries)} records and campaign.toml to {OUT}")
 

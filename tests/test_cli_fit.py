@@ -11,6 +11,7 @@ load back with exactly the fitted model and its ``[model.uncertainty]``.
 
 import json
 import math
+import pathlib
 
 import jax
 import numpy as np
@@ -240,3 +241,71 @@ def test_reliability_from_fit_runs_form_on_the_fitted_model(demo_fit, capsys):
     assert abs(u_star - 7.2085) < 0.01
     assert abs(res["form"]["beta"] - (u_star - 6.5) / 0.3) < 1e-3
     assert res["form"]["importance"]["U_wind"] > 0.99
+
+
+def test_derivatives_mode_recovers_quasi_steady_derivatives_and_writes_a_points_table(tmp_path, capsys):
+    """``jaxaero fit --derivatives``: forced records of the linear quasi-steady model (LQS) of the
+    diana2010-section deck — torsion at f = 0.8, 1.5 Hz, heave at 1.0, 1.8 Hz, U = 7 m/s, so the pitch and
+    heave derivatives sit on different K grids — must give the exact quasi-steady derivatives
+    (``QuasiSteadyFlutterDerivatives.from_static``; harmonic least squares over whole cycles is exact for a
+    memoryless linear model), leave the derivatives no test excites out (absent), and the written table
+    must load as ``kind = "points"``."""
+    from jaxaero.aero.derivatives import QuasiSteadyFlutterDerivatives
+    from jaxaero.conventions import fd_names
+    from jaxaero.io.fd_points import points_report
+    from jaxaero.io.records import write_record_csv
+    from jaxaero.motion import HarmonicMotion
+    from jaxaero.simulate import simulate_forced
+    from jaxaero.wind.deterministic import SteadyWind
+
+    case = load_case("diana2010-section")
+    lqs = case.force_model("LQS")
+    dt, n = 0.005, 1001
+    lines = ['[campaign]\nname = "lqs"\ncase = "diana2010-section"\n']
+    for i, (f, amp, col) in enumerate([(0.8, (0, 0, 0.02), "theta"), (1.5, (0, 0, 0.02), "theta"),
+                                       (1.0, (0, 0.02, 0), "z"), (1.8, (0, 0.02, 0), "z")]):
+        res = simulate_forced(lqs, HarmonicMotion(f, amp), SteadyWind(7.0), dt=dt, n_steps=n)
+        F, q = np.asarray(res.forces), np.asarray(res.q)
+        j = 1 if col == "z" else 2
+        write_record_csv(tmp_path / f"r{i}.csv", {"t": np.arange(n) * dt, col: q[:, j], "D": F[:, 0], "L": F[:, 1],
+                                                   "M": F[:, 2]})
+        lines.append(f'[[record]]\nfile = "r{i}.csv"\nkind = "forced-motion"\nU = 7.0\nalpha0_deg = 3.5\n'
+                     f"frequency_hz = {f}\n")
+    (tmp_path / "c.toml").write_text("\n".join(lines))
+    code = main(["fit", str(tmp_path / "c.toml"), "--derivatives", "--out", str(tmp_path / "fd"), "--json"])
+    res = json.loads(capsys.readouterr().out)
+    assert code == 0
+    qs = QuasiSteadyFlutterDerivatives.from_static(case.static_coefficients, case.alpha0, case.aero_centre)
+    names = fd_names()
+    for row in res["derivatives"]:
+        j = names.index(row["derivative"])
+        exact = float(np.asarray(qs(np.array(row["K"])))[j // 6, j % 6])
+        assert abs(row["value"] - exact) < 1e-6 * max(1.0, abs(exact)), row
+    np.testing.assert_allclose(sorted(res["K"]), 2 * np.pi * np.array([0.8, 1.0, 1.5, 1.8]) / 7.0, rtol=1e-12)
+    # the points table: loads as a case's FDs; the derivatives no test excites (y: P1*, P4*, H5*, …) are absent
+    src = (tmp_path / "fd" / "lqs-derivatives.csv").read_text()
+    assert src.startswith("# flutter derivatives identified") and "derivative,x,value,std" in src
+    toml = (pathlib.Path(__file__).parent / "test_fd_points.py").read_text().split('CASE = """')[1].split('"""')[0]
+    (tmp_path / "fd" / "points.csv").write_text(src)
+    (tmp_path / "fd" / "case.toml").write_text(toml.format(x="K", extra=""))
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        pcase = load_case(tmp_path / "fd" / "case.toml")
+    rep = points_report(pcase.flutter_derivatives)
+    assert set(rep.absent) == set(res["absent"]) and "P1*" in rep.absent
+    np.testing.assert_allclose(rep.K_range, 2 * np.pi * np.array([1.0, 1.5]) / 7.0, rtol=1e-12)
+
+
+def test_derivatives_mode_input_errors(tmp_path, capsys):
+    (tmp_path / "r.csv").write_text("t,theta,D,L,M\n" + "".join(f"{0.1 * k},{0.01 * math.sin(k)},0,0,0\n"
+                                                                 for k in range(40)))
+    (tmp_path / "c.toml").write_text('[campaign]\ncase = "diana2010-section"\n[[record]]\nfile = "r.csv"\n'
+                                     'kind = "forced-motion"\nU = 7.0\nalpha0_deg = 3.5\n')
+    assert main(["fit", str(tmp_path / "c.toml"), "--derivatives"]) == 2
+    assert "needs the excited frequency: add frequency_hz" in capsys.readouterr().err
+    assert main(["fit", str(tmp_path / "c.toml"), "--derivatives", "--free", "beta[2,2]"]) == 2
+    assert "--free does not apply" in capsys.readouterr().err
+    assert main(["fit", str(tmp_path / "c.toml")]) == 2
+    assert "--free: name the option entries" in capsys.readouterr().err

@@ -24,6 +24,13 @@ fitted entries, ``rank``, ``campaign``), so ``jaxaero flutter``/``simulate`` run
 ``fit.json`` (the ``--json`` object).  ``--plot FILE``: measured vs fitted time histories of every record
 and the residual spectra (needs matplotlib).
 
+``--derivatives`` (instead of ``--free``): the 18 flutter derivatives at each record's reduced frequency
+K = Bω/U by harmonic least squares of the forced-motion records
+(:func:`identification.derivatives.extract_flutter_derivatives`; each record needs ``frequency_hz``),
+printed and written with ``--out DIR`` as the long table ``DIR/<campaign>-derivatives.csv`` (``derivative,
+x, value, std``, x = K, scanlan-up) that ``[aero.flutter_derivatives] kind = "points"`` reads;
+derivatives the records do not determine are left out (absent).
+
 ``CAMPAIGN`` is a campaign TOML path or the name of an embedded campaign (``diana-demo-campaign``).
 """
 
@@ -50,8 +57,12 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--case", default=None, help="case name or TOML file (default: the campaign's case)")
     add_set_argument(p)
     p.add_argument("--model", default=None, help="catalogue model to fit (default: the case's [model])")
-    p.add_argument("--free", required=True, metavar="P1,P2,…",
-                   help="fitted option entries, e.g. 'beta[2,2],beta[2,6]=-100,element_damping[2]=1'")
+    p.add_argument("--free", default=None, metavar="P1,P2,…",
+                   help="(required unless --derivatives) fitted option entries, e.g. "
+                        "'beta[2,2],beta[2,6]=-100,element_damping[2]=1'")
+    p.add_argument("--derivatives", action="store_true",
+                   help="identify the 18 flutter derivatives per record speed instead (forced-motion records: "
+                        "harmonic least squares) and write the long FD table (derivative,x,value,std)")
     p.add_argument("--out", default=None, metavar="DIR", help="write the fitted case (and fit.json) into DIR")
     p.add_argument("--max-steps", type=int, default=200, help="solver iterations (default 200)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -192,6 +203,11 @@ def run(args) -> int:
     if args.max_steps < 1:
         raise CLIError(f"--max-steps {args.max_steps}: must be >= 1")
     camp = load_campaign(campaign_path(args.campaign))
+    if args.derivatives:
+        return _derivatives(args, camp)
+    if not args.free:
+        raise CLIError("--free: name the option entries to fit (e.g. 'beta[2,2],element_damping[2]'), or give "
+                       "--derivatives")
     case_name = args.case or camp.case
     if case_name is None:
         raise CLIError(f"{camp.path.name}: no --case given and the campaign names no case ([campaign] case)")
@@ -262,6 +278,82 @@ def run(args) -> int:
     else:
         _print(result, fit, camp, case)
     return exit_code(fit.status)
+
+
+def _derivatives(args, camp) -> int:
+    """``--derivatives``: flutter derivatives by harmonic least squares of every forced-motion record
+    (:func:`identification.derivatives.extract_flutter_derivatives`; harmonics at the same K = Bω/U pooled),
+    printed and written as a points table (:mod:`jaxaero.io.fd_points`, x = K, scanlan-up) to
+    ``DIR/<campaign>-derivatives.csv``; derivatives a record set does not determine are left out (absent)."""
+    import numpy as np
+
+    from identification.derivatives import ForcedMotionRecord, extract_flutter_derivatives
+
+    from ..conventions import fd_names
+    from ..io import load_case
+
+    if args.free:
+        raise CLIError("--derivatives identifies the flutter derivatives: --free does not apply")
+    recs, B, rho = [], None, None
+    case_name = args.case or camp.case
+    case = load_case(case_name, getattr(args, "set", None)) if case_name else None
+    for i, spec in enumerate(camp.records, start=1):
+        where = f"{camp.path.name} [[record]] {i} ({spec.name})"
+        if spec.kind != "forced-motion":
+            raise CLIError(f"{where}: --derivatives takes forced-motion records (harmonic least squares); got "
+                           f"{spec.kind!r}")
+        if spec.frequency_hz is None:
+            raise CLIError(f"{where}: --derivatives needs the excited frequency: add frequency_hz to the record")
+        b = spec.B if spec.B is not None else (case.B if case is not None else None)
+        r = spec.rho if spec.rho is not None else (case.rho if case is not None else None)
+        if b is None or r is None:
+            raise CLIError(f"{where}: --derivatives needs B and rho (in the record or from --case)")
+        if (B is not None and b != B) or (rho is not None and r != rho):
+            raise CLIError(f"{where}: B = {b}, rho = {r} differ from the other records' ({B}, {rho})")
+        B, rho = b, r
+        cols, n = spec.data.columns, spec.data.n
+        q = np.stack([cols.get(c, np.zeros(n)) for c in ("y", "z", "theta")], axis=1)
+        F = np.stack([cols.get(c, np.full(n, np.nan)) for c in ("D", "L", "M")], axis=1)
+        if np.isnan(F).any():
+            raise CLIError(f"{where}: --derivatives needs all three force columns D, L, M")
+        recs.append(ForcedMotionRecord(cols["t"], q, F, spec.U, np.asarray(spec.frequency_hz)))
+    t_start = max(s.discard_s for s in camp.records) or None
+    ex = extract_flutter_derivatives(recs, B=B, rho=rho, convention="scanlan-up", t_start=t_start)
+    names = fd_names("scanlan-up")
+    K = np.asarray(ex.K)
+    vals = np.asarray(ex.values).reshape(K.size, 18)
+    stds = np.asarray(ex.std).reshape(K.size, 18)
+    rows = [(names[j], float(K[i]), float(vals[i, j]), float(stds[i, j]))
+            for j in range(18) for i in range(K.size) if np.isfinite(vals[i, j])]
+    measured = sorted({r[0] for r in rows}, key=names.index)
+    absent = [n for n in names if n not in measured]
+    result = {"campaign": camp.name, "B": B, "rho": rho, "convention": "scanlan-up", "x": "K",
+              "K": K.tolist(), "derivatives": [{"derivative": d, "K": k, "value": v, "std": sd}
+                                               for d, k, v, sd in rows],
+              "absent": absent, "file": None}
+    if args.out:
+        out = pathlib.Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / f"{camp.name}-derivatives.csv"
+        lines = [f"# flutter derivatives identified by jaxaero fit --derivatives from campaign {camp.name} "
+                 f"(harmonic least squares, B = {B} m, rho = {rho} kg/m^3)",
+                 '# [aero.flutter_derivatives] kind = "points", convention = "scanlan-up", x = "K"',
+                 "# absent (not determined by these records): " + (", ".join(absent) or "none"),
+                 "derivative,x,value,std"]
+        lines += [f"{d},{k!r},{v!r},{sd!r}" for d, k, v, sd in rows]
+        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        result["file"] = str(path)
+    if args.json:
+        print(json.dumps(finite_or_none(result), indent=2))
+        return 0
+    print(f"flutter derivatives of campaign {camp.name} (scanlan-up, harmonic least squares, "
+          f"{len(recs)} records): K = {', '.join(f'{k:.4g}' for k in K)}")
+    for d, k, v, sd in rows:
+        print(f"  {d:4s} K = {k:8.4g}  {v:12.5g} ± {sd:.3g}")
+    print(f"  absent (not determined by these records): {', '.join(absent) or 'none'}")
+    if result["file"]:
+        print(f"  points table written to {result['file']}")
+    return 0
 
 
 def _print(result, fit, camp, case):

@@ -51,6 +51,8 @@ Campaign file (TOML)::
                                              # number (all columns) or "estimate" (default)
     discard_s = 1.0                          # optional: leading seconds left out (start-up transient)
     weight = 1.0                             # optional: weight of the record in the fit
+    frequency_hz = 1.0                       # optional: the excited frequency (or a list); needed by
+                                             # `jaxaero fit --derivatives` (harmonic least squares)
 
 ``noise = "estimate"`` estimates each column's white-noise level from its second differences,
 σ ≈ 1.4826·MAD(Δ²x)/√6 (the signal being smooth on the sampling scale, Δ² of white noise of variance σ²
@@ -274,7 +276,8 @@ def estimate_noise(x) -> float:
 class RecordSpec:
     """One ``[[record]]`` of a campaign: the record read (``data``), its ``kind``, ``U`` (m/s),
     ``alpha0`` (rad), ``name``, ``scale``, ``B`` (m) / ``rho`` (kg/m³) or None, ``noise`` (None:
-    estimate; else {column: std}), ``discard_s`` (s), ``weight``, ``file`` (as written)."""
+    estimate; else {column: std}), ``discard_s`` (s), ``weight``, ``frequency_hz`` (the excited
+    frequencies, Hz, or None), ``file`` (as written)."""
 
     file: str
     kind: str
@@ -288,6 +291,7 @@ class RecordSpec:
     noise: dict | None = None
     discard_s: float = 0.0
     weight: float = 1.0
+    frequency_hz: tuple | None = None
 
     @property
     def fitted_columns(self) -> tuple:
@@ -363,6 +367,7 @@ def load_campaign(path) -> Campaign:
         rho = sec.number("rho", default=None, positive=True)
         discard = sec.number("discard_s", default=0.0, nonneg=True)
         weight = sec.number("weight", default=1.0, positive=True)
+        freq = sec.numbers("frequency_hz", default=None, positive=True, scalar_ok=True)
         noise_raw = sec.raw("noise", default="estimate")
         rec = read_record(path.parent / fname, kind, origin=f"from {file} [[record]] {i}")
         fitted = tuple(c for c in FITTED[kind] if c in rec.columns)
@@ -382,7 +387,8 @@ def load_campaign(path) -> Campaign:
         if rec.n - n_discard < 3:
             sec.fail("discard_s", discard, f"leaves {rec.n - n_discard} of the record's {rec.n} samples")
         sec.finish()
-        out.append(RecordSpec(fname, kind, U, math.radians(a_deg), rname, rec, scale, B, rho, noise, discard, weight))
+        out.append(RecordSpec(fname, kind, U, math.radians(a_deg), rname, rec, scale, B, rho, noise, discard, weight,
+                              None if freq is None else tuple(float(f) for f in freq)))
     return Campaign(name, description, case, tuple(out), path)
 
 
