@@ -309,3 +309,21 @@ def test_derivatives_mode_input_errors(tmp_path, capsys):
     assert "--free does not apply" in capsys.readouterr().err
     assert main(["fit", str(tmp_path / "c.toml")]) == 2
     assert "--free: name the option entries" in capsys.readouterr().err
+
+
+def test_unidentifiable_parameter_is_reported_and_not_sampled(tmp_path, capsys):
+    """The sharp latch of the case's DIANA model makes the forces piecewise constant in ψ_threshold (the
+    switching instants move with it only through the discrete latch), so its Jacobian column is zero:
+    the fit must say "not identifiable" (std inf, no interval), keep β_M3 identified, write an infinite
+    variance, and ``reliability --from-fit`` must refuse to sample it."""
+    code = main(["fit", "diana-demo-campaign", "--free", "beta[2,2],psi_threshold", "--out", str(tmp_path), "--json"])
+    res = json.loads(capsys.readouterr().out)
+    assert code == 0 and res["rank"] == 1 and res["n_free"] == 2
+    p = res["parameters"]["psi_threshold"]
+    assert not p["identified"] and p["std"] is None and p["interval"] is None and p["unit"] == "rad"
+    assert res["parameters"]["beta[2,2]"]["identified"]
+    case = load_case(tmp_path / "diana2010-section-fit.toml")
+    assert math.isinf(np.asarray(case.model_options["uncertainty"]["covariance"])[1, 1])
+    assert main(["reliability", str(tmp_path / "diana2010-section-fit.toml"), "--from-fit", "--wind",
+                 "normal:6.5,0.3"]) == 2
+    assert "psi_threshold: std inf (the fit did not identify it)" in capsys.readouterr().err

@@ -231,7 +231,7 @@ def run(args) -> int:
         flat = int(np.ravel_multi_index(ix, shape)) if ix else 0
         by_key[((("1." if coupled else "") + name), flat)] = (label, unit)
     labels = [by_key[k][0] for k in fit.names]
-    cov = np.asarray(fit.covariance, dtype=float)
+    cov = np.array(fit.covariance, dtype=float)  # a writable copy
     values, stds = [], []
     for (path, flat) in fit.names:
         values.append(float(np.asarray(fit.values[path]).reshape(-1)[flat]))

@@ -176,7 +176,7 @@ def _from_fit(case):
     variables, targets = {}, {}
     for n, m, sd in zip(names, mean, std):
         if not (math.isfinite(sd) and sd > 0):
-            raise CLIError(f"--from-fit: {n}: std {sd!r} (the fit did not identify it): cannot sample it")
+            raise CLIError(f"--from-fit: {n}: std {float(sd)!r} (the fit did not identify it): cannot sample it")
         base = n.split("[")[0]
         unit = spec.option(base).unit if base in spec.option_names else ""
         variables[n] = rl.Normal(float(m), float(sd), unit)
