@@ -22,6 +22,7 @@ from jaxaero.io.records import (
     load_campaign,
     read_record,
     write_record_csv,
+    write_record_hdf5,
 )
 
 jax.config.update("jax_enable_x64", True)
@@ -81,6 +82,13 @@ def test_hdf5_record_and_its_errors(tmp_path):
         fh["M"] = np.ones(5)
     rec = read_record(tmp_path / "r.h5", "forced-motion")
     assert rec.n == 5
+    # the writer and the CSV route read the same record
+    cols = {"t": np.arange(6) * 0.1 + 2.0, "z": np.linspace(0, 0.01, 6), "L": np.cos(np.arange(6.0))}
+    write_record_hdf5(tmp_path / "w.h5", cols, comment="test")
+    write_record_csv(tmp_path / "w.csv", cols)
+    a, b = read_record(tmp_path / "w.h5", "forced-motion"), read_record(tmp_path / "w.csv", "forced-motion")
+    for c in ("t", "z", "L"):
+        np.testing.assert_allclose(a.columns[c], b.columns[c], rtol=1e-9, atol=1e-12)
     with h5py.File(tmp_path / "bad.h5", "w") as fh:
         fh["t"] = np.arange(5) * 0.1
         fh["M"] = np.ones(4)

@@ -96,6 +96,7 @@ __all__ = [
     "SampledMotion",
     "read_record",
     "write_record_csv",
+    "write_record_hdf5",
     "load_campaign",
     "build_records",
     "estimate_noise",
@@ -258,6 +259,22 @@ def write_record_csv(path, columns: dict, comment: str | None = None) -> None:
         w.writerow(names)
         for r in data:
             w.writerow([f"{float(v):.10g}" for v in r])
+
+
+def write_record_hdf5(path, columns: dict, comment: str | None = None) -> None:
+    """Write a record as HDF5 (one 1-D float dataset per column, names among :data:`COLUMNS`; ``comment``
+    in the file's ``comment`` attribute); needs h5py."""
+    import h5py
+
+    unknown = sorted(set(columns) - set(COLUMNS))
+    if unknown or "t" not in columns:
+        raise ValueError(f"write_record_hdf5: columns must include 't' and lie among {COLUMNS}; got {sorted(columns)}")
+    with h5py.File(path, "w") as fh:
+        for c in COLUMNS:
+            if c in columns:
+                fh[c] = np.asarray(columns[c], dtype=float)
+        if comment:
+            fh.attrs["comment"] = comment
 
 
 def estimate_noise(x) -> float:
