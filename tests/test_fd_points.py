@@ -214,3 +214,40 @@ def test_std_column_is_optional(tmp_path):
     rep = points_report(case.flutter_derivatives)
     assert np.all(np.isnan(rep.points["A1*"][2]))
     assert math.isclose(rep.K_range[1], 2.4)
+
+
+def test_point_stds_feed_the_reliability_fd_field(tmp_path, capsys):
+    """``jaxaero reliability --fd-field``: every measured derivative enters the FD random field with the
+    RMS of its point stds (H1*: five points of std 0.05 and the repeated point's scatter 0.2√2, so
+    √((5·0.05² + 0.08)/6) = 0.12416), and the field moves the flutter system's capacity."""
+    import json
+
+    import jax.numpy as jnp
+
+    from jaxaero import flutter as fl
+    from jaxaero import reliability as rl
+    from jaxaero.cli import main
+    from jaxaero.cli.reliability import _fd_field
+
+    path = _write(tmp_path, _rows("K"), extra='extrapolation = "clamp"')
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        code = main(["reliability", str(path), "--fd-field", "0.5", "--wind", "normal:70,5", "--samples", "0",
+                     "--is-samples", "0", "--no-sorm", "--u-max", "120", "--n-sweep", "40", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    f = out["fd_field"]
+    assert f["derivatives"] == ["H1*", "H2*", "H3*", "H4*", "A1*", "A2*", "A3*", "A4*"]
+    np.testing.assert_allclose(f["std"][0], math.sqrt((5 * 0.05**2 + 0.08) / 6), rtol=1e-12)
+    np.testing.assert_allclose(f["std"][1:], 0.05, rtol=1e-12)
+    case = _load(path)
+    system = fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)
+    field = _fd_field(case, system, 0.5)
+    ls = rl.FlutterLimitState(system, rl.RandomVector({"U_wind": rl.Normal(70.0, 5.0, "m/s")}), {}, "U_wind",
+                              U_max=120.0, n_sweep=40, field=field)
+    nominal = float(ls.evaluate(jnp.zeros(ls.dim)).capacity)
+    shifted = float(ls.evaluate(jnp.zeros(ls.dim).at[1:].set(-3.0)).capacity)
+    assert abs(shifted - nominal) > 1.0  # measured 79.45 → 45.49 m/s
+    # a case whose FDs are not a points table is an input error
+    assert main(["reliability", "iabse-1.1a", "--fd-field", "0.5", "--wind", "normal:40,5"]) == 2
+    assert "not a points table" in capsys.readouterr().err

@@ -40,6 +40,11 @@ are Normal random inputs with the fit's correlations (its Laplace posterior), se
 flutter system of the fitted model (``jaxaero flutter --method state-space``), alongside ``--random``
 inputs and the wind (the default random frequencies are then not added).
 
+``--fd-field LENGTH`` (a case whose flutter derivatives are a measured points table,
+:mod:`jaxaero.io.fd_points`): each measured derivative with point stds is perturbed by a Gaussian random
+field over K (:class:`jaxaero.reliability.FlutterDerivativeField`, absolute scale the RMS of its point
+stds, squared-exponential correlation of length LENGTH in ln K), alongside the other random inputs.
+
 ``--json`` prints ``{"form": {"beta", "pf", "design_point", "importance"}, "sorm": {…}, "monte_carlo":
 {"pf", "ci", "n", "status_counts", …}, "importance_sampling": {…}}``.
 """
@@ -80,6 +85,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--from-fit", action="store_true",
                    help="sample the fitted model parameters of the case's [model.uncertainty] (written by jaxaero "
                         "fit): a correlated Gaussian, on the state-space flutter system of the fitted model")
+    p.add_argument("--fd-field", type=float, default=None, metavar="LENGTH",
+                   help="a case whose FDs are a points table: perturb every measured derivative by a Gaussian "
+                        "random field over K with the RMS of its point stds and correlation length LENGTH in ln K")
     p.add_argument("--samples", type=int, default=None, help="Monte Carlo samples (default 10000; 0: none)")
     p.add_argument("--is-samples", type=int, default=2000, help="importance samples (default 2000; 0: none)")
     p.add_argument("--no-sorm", action="store_true", help="skip SORM (no Hessian)")
@@ -186,6 +194,33 @@ def _from_fit(case):
     return variables, targets, R
 
 
+def _fd_field(case, system, length):
+    """``--fd-field LENGTH``: the FD random field of a points table (issue #27): every measured derivative
+    with point stds, its scale the RMS of those stds (absolute), SE correlation length ``length`` in ln K,
+    4 Karhunen–Loève terms (or the number of knots)."""
+    from .. import reliability as rl
+    from ..io.fd_points import points_report
+
+    check_positive("--fd-field", length)
+    rep = points_report(case.flutter_derivatives)
+    if rep is None:
+        raise CLIError(f"--fd-field: case {case.name!r}: the flutter derivatives are not a points table "
+                       "([aero.flutter_derivatives] kind = \"points\" with a std column or repeated points)")
+    if rep.convention == "zasso":
+        raise CLIError("--fd-field: a zasso-convention points table (K-scaled stds) is not supported; use "
+                       "scanlan-up or simiu-scanlan")
+    if getattr(system, "derivatives", None) is not case.flutter_derivatives or hasattr(case.flutter_derivatives,
+                                                                                       "base"):
+        raise CLIError("--fd-field: the table is moved to another reference axis; the field needs it on the "
+                       "rotation axis (reference_axis = the elastic axis)")
+    std = rep.field_std()
+    if not std:
+        raise CLIError(f"--fd-field: {rep.source}: no point has a std (give a std column or repeated points)")
+    table = case.flutter_derivatives
+    return rl.FlutterDerivativeField(table, tuple(std), tuple(std.values()), length=length,
+                                     n_terms=min(4, int(table.K.shape[0])), relative=False)
+
+
 def _inputs(args, case, fit=None):
     from .. import reliability as rl
 
@@ -281,9 +316,14 @@ def run(args) -> int:
     else:
         system = fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)
     rv, targets = _inputs(args, case, fit)
-    ls = rl.FlutterLimitState(system, rv, targets, "U_wind", U_max=args.u_max, n_sweep=args.n_sweep)
+    field = None if args.fd_field is None else _fd_field(case, system, args.fd_field)
+    ls = rl.FlutterLimitState(system, rv, targets, "U_wind", U_max=args.u_max, n_sweep=args.n_sweep, field=field)
     f = rl.form(ls)
     out = {"case": case.name, "variables": rv.describe(), "targets": targets,
+           "fd_field": None if field is None else {
+               "derivatives": list(field.derivatives), "std": [float(x) for x in field.std],
+               "length": args.fd_field, "n_terms": int(field.basis.shape[1]),
+               "variance_retained": field.variance_retained()},
            "form": {"beta": f.beta, "pf": f.pf, "converged": f.converged, "iterations": f.n_iter,
                     "design_point": f.x_star, "importance": dict(zip(rv.names, map(float, f.importance)))}}
     if not args.no_sorm:

@@ -95,6 +95,20 @@ class FDPointsReport:
     points: dict
     smoothing: dict
     outside: dict
+    convention: str = "scanlan-up"
+
+    def field_std(self) -> dict:
+        """{name: RMS of the finite point stds} of the measured derivatives that have any: the absolute
+        scale of each derivative for :class:`jaxaero.reliability.FlutterDerivativeField` (``relative=False``;
+        the stds are in the file's convention, the same magnitude in scanlan-up for "scanlan-up" and
+        "simiu-scanlan" tables)."""
+        out = {}
+        for n in self.measured:
+            s = np.asarray(self.points[n][2], dtype=float)
+            s = s[np.isfinite(s)]
+            if s.size and np.any(s > 0):
+                out[n] = float(np.sqrt(np.mean(s**2)))
+        return out
 
     def summary(self) -> str:
         lines = [f"{self.source}: {len(self.measured)} measured derivatives on K in "
@@ -285,7 +299,7 @@ def read_fd_points(path, convention: str, x_kind: str = "K", *, smoothing=None, 
                                                     extrapolation=extrapolation, bc_type=bc_type, source=where)
     except ValueError as e:
         raise ValueError(f"{where}: {e}") from None
-    report = FDPointsReport(where, measured, absent, (float(lo), float(hi)), points, fits, outside)
+    report = FDPointsReport(where, measured, absent, (float(lo), float(hi)), points, fits, outside, convention)
     _REPORTS[where] = report
     if warn and absent:
         warnings.warn(f"{where}: flutter derivatives not measured, taken as zero: {', '.join(absent)}",
