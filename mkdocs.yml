@@ -66,6 +66,7 @@ nav:
       - Case files, the model catalogue and round trips: howto/case-files.md
       - Bring your own FE modes: howto/fe-modes.md
       - Bring wind-tunnel flutter derivatives: howto/wind-tunnel-fds.md
+      - From wind-tunnel records to a flutter check: howto/wind-tunnel-records.md
       - Fit hysteresis loops: howto/hysteresis-loops.md
       - Run an ensemble on GPU or several hosts: howto/ensembles.md
       - Design TMDs and sections with exact gradients: howto/design.md

@@ -70,6 +70,7 @@ COMMANDS = {
     "buffet": "buffet",
     "reliability": "reliability",
     "stability": "stability",
+    "fit": "fit",
 }
 
 

@@ -35,6 +35,16 @@ TOML::
     units = "Hz"
     target = "structure.frequency_hz[1]"
 
+``--from-fit`` (a case written by ``jaxaero fit --out``): the fitted entries of ``[model.uncertainty]``
+are Normal random inputs with the fit's correlations (its Laplace posterior), set into the state-space
+flutter system of the fitted model (``jaxaero flutter --method state-space``), alongside ``--random``
+inputs and the wind (the default random frequencies are then not added).
+
+``--fd-field LENGTH`` (a case whose flutter derivatives are a measured points table,
+:mod:`jaxaero.io.fd_points`): each measured derivative with point stds is perturbed by a Gaussian random
+field over K (:class:`jaxaero.reliability.FlutterDerivativeField`, absolute scale the RMS of its point
+stds, squared-exponential correlation of length LENGTH in ln K), alongside the other random inputs.
+
 ``--json`` prints ``{"form": {"beta", "pf", "design_point", "importance"}, "sorm": {…}, "monte_carlo":
 {"pf", "ci", "n", "status_counts", …}, "importance_sampling": {…}}``.
 """
@@ -79,6 +89,12 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--years", type=float, default=50.0, help="reference period of --wind-return, years (50)")
     p.add_argument("--random", action="append", default=None, metavar="NAME=DIST:P1,P2@TARGET",
                    help="a random structural input (repeatable)")
+    p.add_argument("--from-fit", action="store_true",
+                   help="sample the fitted model parameters of the case's [model.uncertainty] (written by jaxaero "
+                        "fit): a correlated Gaussian, on the state-space flutter system of the fitted model")
+    p.add_argument("--fd-field", type=float, default=None, metavar="LENGTH",
+                   help="a case whose FDs are a points table: perturb every measured derivative by a Gaussian "
+                        "random field over K with the RMS of its point stds and correlation length LENGTH in ln K")
     p.add_argument("--samples", type=int, default=None, help="Monte Carlo samples (default 10000; 0: none)")
     p.add_argument("--is-samples", type=int, default=2000, help="importance samples (default 2000; 0: none)")
     p.add_argument("--no-sorm", action="store_true", help="skip SORM (no Hessian)")
@@ -198,12 +214,72 @@ def target_unit(target: str) -> str:
     return "as the target"
 
 
-def _inputs(args, case):
+def _from_fit(case):
+    """The fitted parameters of ``case``'s ``[model.uncertainty]`` (issue #27) as random inputs: Normal
+    marginals (mean, std from the covariance's diagonal), their correlation matrix and their targets
+    ``model.<entry>`` in the fitted model's flutter system."""
+    import numpy as np
+
+    from .. import reliability as rl
+    from ..forces.registry import get
+
+    unc = case.model_options.get("uncertainty")
+    if unc is None:
+        raise CLIError(f"--from-fit: case {case.name!r} has no [model.uncertainty] table (write a fitted case with "
+                       "jaxaero fit … --out DIR)")
+    names, mean = list(unc["names"]), np.asarray(unc["mean"], dtype=float)
+    cov = np.asarray(unc["covariance"], dtype=float)
+    std = np.sqrt(np.diag(cov))
+    spec = get(case.model_name)
+    variables, targets = {}, {}
+    for n, m, sd in zip(names, mean, std):
+        if not (math.isfinite(sd) and sd > 0):
+            raise CLIError(f"--from-fit: {n}: std {float(sd)!r} (the fit did not identify it): cannot sample it")
+        base = n.split("[")[0]
+        unit = spec.option(base).unit if base in spec.option_names else ""
+        variables[n] = rl.Normal(float(m), float(sd), unit)
+        targets[n] = f"model.{n}"
+    R = cov / np.outer(std, std)
+    np.fill_diagonal(R, 1.0)
+    return variables, targets, R
+
+
+def _fd_field(case, system, length):
+    """``--fd-field LENGTH``: the FD random field of a points table (issue #27): every measured derivative
+    with point stds, its scale the RMS of those stds (absolute), SE correlation length ``length`` in ln K,
+    4 Karhunen–Loève terms (or the number of knots)."""
+    from .. import reliability as rl
+    from ..io.fd_points import points_report
+
+    check_positive("--fd-field", length)
+    rep = points_report(case.flutter_derivatives)
+    if rep is None:
+        raise CLIError(f"--fd-field: case {case.name!r}: the flutter derivatives are not a points table "
+                       "([aero.flutter_derivatives] kind = \"points\" with a std column or repeated points)")
+    if rep.convention == "zasso":
+        raise CLIError("--fd-field: a zasso-convention points table (K-scaled stds) is not supported; use "
+                       "scanlan-up or simiu-scanlan")
+    if getattr(system, "derivatives", None) is not case.flutter_derivatives or hasattr(case.flutter_derivatives,
+                                                                                       "base"):
+        raise CLIError("--fd-field: the table is moved to another reference axis; the field needs it on the "
+                       "rotation axis (reference_axis = the elastic axis)")
+    std = rep.field_std()
+    if not std:
+        raise CLIError(f"--fd-field: {rep.source}: no point has a std (give a std column or repeated points)")
+    table = case.flutter_derivatives
+    return rl.FlutterDerivativeField(table, tuple(std), tuple(std.values()), length=length,
+                                     n_terms=min(4, int(table.K.shape[0])), relative=False)
+
+
+def _inputs(args, case, fit=None):
     from .. import reliability as rl
 
     sec = _section(args.case)
     file = str(args.case)
     variables, targets = {}, {}
+    if fit is not None:  # --from-fit: the fitted parameters first (their correlation block), then the others
+        variables.update(fit[0])
+        targets.update(fit[1])
     if args.random:
         for spec in args.random:
             m = re.match(r"^\s*([A-Za-z_]\w*)\s*=\s*([^@]+)@(.+)$", spec)
@@ -223,7 +299,7 @@ def _inputs(args, case):
                 raise CLIError(f"{file}: [reliability.random.{name}]: needs target (e.g. 'structure.frequency_hz[1]')")
             _check_target(targets, name, str(target), f"{file}: [reliability.random.{name}] target")
             variables[name], targets[name] = marg, target
-    else:
+    elif fit is None:
         f = [float(v) for v in case.structure.natural_frequencies_hz()]
         for i, fi in enumerate(f):
             variables[f"f{i + 1}"] = rl.Normal(fi, 0.02 * fi, "Hz")
@@ -262,16 +338,20 @@ def _inputs(args, case):
         raise CLIError("--random U_wind: the name U_wind is reserved for the wind speed")
     variables["U_wind"] = wind
     corr = sec.get("correlation") if not args.random else None
-    if corr is not None:
+    m = 0 if fit is None else len(fit[0])
+    if corr is not None or m:
         import numpy as np
 
         n = len(variables)
         R = np.eye(n)
-        c = np.asarray(corr, dtype=float)
-        if c.shape != (n - 1, n - 1):
-            raise CLIError(f"{file}: [reliability] correlation: expected a {n - 1}×{n - 1} matrix (the random "
-                           f"structural inputs, in order), got shape {c.shape}")
-        R[: n - 1, : n - 1] = c
+        if m:
+            R[:m, :m] = fit[2]
+        if corr is not None:
+            c = np.asarray(corr, dtype=float)
+            if c.shape != (n - 1 - m, n - 1 - m):
+                raise CLIError(f"{file}: [reliability] correlation: expected a {n - 1 - m}×{n - 1 - m} matrix (the "
+                               f"random structural inputs, in order), got shape {c.shape}")
+            R[m: n - 1, m: n - 1] = c
         return rl.RandomVector(variables, R), targets
     return rl.RandomVector(variables), targets
 
@@ -306,8 +386,16 @@ def run(args) -> int:
         raise CLIError("--plot: the U_cr distribution needs Monte Carlo samples (--samples > 0)")
     check_plot_path("--plot", args.plot)
     case = load_case_with_overrides(args)
-    if args.model is None and case.flutter_derivatives is not None:
-        system, model_name = fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho), None
+    fit = None
+    model_name = None
+    if args.from_fit:  # the fitted model's own flutter system (its parameters are the random inputs)
+        from .flutter import model_system
+
+        fit = _from_fit(case)
+        model_name = case.model_name
+        system = model_system(case.structure, case.force_model())
+    elif args.model is None and case.flutter_derivatives is not None:
+        system = fl.DerivativeSystem(case.structure, case.flutter_derivatives, case.B, case.rho)
     else:
         from .flutter import model_system
 
@@ -319,11 +407,16 @@ def run(args) -> int:
             system = model_system(case.structure, case.force_model(model_name))
         except ValueError as e:
             raise CLIError(str(e)) from None
-    rv, targets = _inputs(args, case)
-    ls = rl.FlutterLimitState(system, rv, targets, "U_wind", U_max=args.u_max, n_sweep=args.n_sweep)
+    rv, targets = _inputs(args, case, fit)
+    field = None if args.fd_field is None else _fd_field(case, system, args.fd_field)
+    ls = rl.FlutterLimitState(system, rv, targets, "U_wind", U_max=args.u_max, n_sweep=args.n_sweep, field=field)
     f = rl.form(ls)
     out = {"case": case.name, "model": model_name or "flutter derivatives (p-k)", "variables": rv.describe(),
            "targets": targets,
+           "fd_field": None if field is None else {
+               "derivatives": list(field.derivatives), "std": [float(x) for x in field.std],
+               "length": args.fd_field, "n_terms": int(field.basis.shape[1]),
+               "variance_retained": field.variance_retained()},
            "form": {"beta": f.beta, "pf": f.pf, "converged": f.converged, "iterations": f.n_iter,
                     "design_point": f.x_star, "importance": dict(zip(rv.names, map(float, f.importance)))},
            "units": {name: getattr(m, "units", "") for name, m in zip(rv.names, rv.marginals)}}
