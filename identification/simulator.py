@@ -269,13 +269,30 @@ def _positive(where, name, v):
     return a
 
 
+def _check_something_to_fit(records) -> None:
+    """A fit whose every record is zero in every fitted component has nothing to fit (issue #30 item 9),
+    even with a stated ``sigma`` (which lets such a record exist, e.g. as a design candidate)."""
+    recs = [records] if isinstance(records, (ForcedMotionRecord, ResponseRecord)) else list(records)
+    data = []
+    for r in recs:
+        if isinstance(r, ForcedMotionRecord):
+            data.append(np.asarray(r.forces)[..., list(r.components)])
+        elif isinstance(r, ResponseRecord):
+            data.append(np.asarray(r.response)[..., list(r.dofs)] if hasattr(r, "response") else np.ones(1))
+    if data and not any(np.any(d != 0) for d in data):
+        raise ValueError("fit_through_simulator: every record is zero in every fitted component: nothing to fit "
+                         "(blank or disconnected channels?)")
+
+
 def _check_not_all_zero(where, field, values, comps, labels, sigma):
     """A fitted record that is zero in every fitted component has nothing to fit (issue #30 item 9: such a
     fit 'succeeded' with an arbitrary parameter and R² NaN); one all-zero component has no default noise
-    scale (its RMS is 0)."""
+    scale (its RMS is 0).  With ``sigma`` given the noise scale is stated and the record may be all zero: a
+    candidate test of :func:`identification.design_experiment` (its values are placeholders; only the
+    simulator's sensitivities count) or a measured null."""
     v = np.asarray(values, dtype=float)
     zero = [c for c in comps if not np.any(v[..., c] != 0)]
-    if len(zero) == len(comps):
+    if len(zero) == len(comps) and sigma is None:
         raise ValueError(f"{where}.{field}: every fitted component ({', '.join(labels[c] for c in comps)}) is zero "
                          "in every sample: nothing to fit (a blank or disconnected channel?)")
     if zero and sigma is None:
@@ -778,6 +795,7 @@ def fit_through_simulator(
     Returns:
         :class:`SimulatorFit`.
     """
+    _check_something_to_fit(records)
     records, plist, problem, starts, n_res = _setup(target, records, params, fit_initial_state, restarts,
                                                     restart_scale, key, solver)
     cfg = _Settings(solver, float(rtol), float(atol), int(max_steps), int(adam_steps), float(learning_rate), loss,

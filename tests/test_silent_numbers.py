@@ -149,6 +149,15 @@ def test_item09_all_zero_force_record_is_refused():
     F[:, 2] = 0.0
     with pytest.raises(ValueError, match=r"component\(s\) M are zero in every sample"):
         ForcedMotionRecord(motion, SteadyWind(10.0), F, dt=0.01)
+    # with sigma stated an all-zero record may exist (a design candidate), but a fit of it is refused
+    from identification import Free, fit_through_simulator
+    from jaxaero.aero.static import LinearStaticCoefficients
+    from jaxaero.forces.quasi_steady import QuasiSteady
+
+    blank = ForcedMotionRecord(motion, SteadyWind(10.0), np.zeros((40, 3)), dt=0.01, sigma=1.0, name="blank")
+    model = QuasiSteady(LinearStaticCoefficients(np.zeros(3), np.array([0.0, 2 * np.pi, 1.5])), 1.0)
+    with pytest.raises(ValueError, match="every record is zero in every fitted component: nothing to fit"):
+        fit_through_simulator(model, [blank], {"rho": Free()})
 
 
 def test_item10_sigma_gradient_above_flutter_is_nan(iabse, iabse_aero):
