@@ -79,7 +79,7 @@ U = 15.0
 intensity = [0.1, 0.08, 0.05]
 length_scale = [100.0, 30.0, 10.0]
 dt = 0.1
-duration = 20.0
+duration = 80.0
 f_max = 2.0
 seed = 1
 [simulation]
@@ -159,10 +159,12 @@ def test_each_model_runs_in_simulate_an_ensemble_and_flutter(all_data_dir, name)
     res = case.run(duration=40 * case.simulation.dt)
     assert res.status == RESULTS.successful
     model = case.force_model(U=15.0)
+    # a record of 70 s: the ensemble's statistics need ≥ 10 periods of the lowest mode (0.15 Hz)
     gen = SpectralRepresentation(VonKarmanSpectrum((0.1, 0.08, 0.05), (100.0, 30.0, 10.0)), DavenportCoherence(8.0),
-                                 [0.0], dt=0.05, n_samples=129, f_max=2.0)
-    ens = run_ensemble(case.structure, model, gen, [15.0], 2, dt=0.05, n_steps=128, nperseg=64)
-    assert np.all(np.asarray(ens.status) == RESULTS.successful._value)
+                                 [0.0], dt=0.1, n_samples=705, f_max=2.0)
+    ens = run_ensemble(case.structure, model, gen, [15.0], 2, dt=0.1, n_steps=704, nperseg=64)
+    assert np.asarray(ens.stats.status == RESULTS.successful).all()
+    assert np.all(np.isfinite(np.asarray(ens.stats.q_std)))
     if name in ("BS", "HNL"):
         return  # band-split models carry a wind record: no frozen-wind tangent (flutter of their LF/HF parts)
     system = model_system(case.structure, model)
