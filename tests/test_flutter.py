@@ -410,7 +410,9 @@ def test_singular_mass_matrix_and_mass_offset_in_one_batch(tab_result):
 
     out = jax.vmap(design)(jnp.array([0.0, 1.5, 0.0]), jnp.array([1.0, 1.0, 0.0]))  # design 2: singular M
     st = status_name(out.status)
-    assert st[0] == "successful" and st[1] == "successful" and st[2] == "nonfinite"
+    # a zero torsional mass is a structural input outside its domain: invalid_input (issue #30), not a
+    # nonfinite sweep
+    assert st[0] == "successful" and st[1] == "successful" and st[2] == "invalid_input"
     assert np.isnan(float(out.U_cr[2]))
     # invariant: e = 0 is the uncoupled section
     assert float(out.U_cr[0]) == pytest.approx(float(tab_result.U_cr), rel=1e-9)
