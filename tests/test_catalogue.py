@@ -167,10 +167,22 @@ def test_each_model_runs_in_simulate_an_ensemble_and_flutter(all_data_dir, name)
     assert np.all(np.isfinite(np.asarray(ens.stats.q_std)))
     if name in ("BS", "HNL"):
         return  # band-split models carry a wind record: no frozen-wind tangent (flutter of their LF/HF parts)
-    system = model_system(case.structure, model)
-    assert isinstance(system, fl.LinearModelSystem if isinstance(model, AbstractLinearForceModel) else fl.TangentSystem)
-    eig = np.linalg.eigvals(np.asarray(system.state_matrix(10.0)))
-    assert np.all(np.isfinite(eig))
+    linear = isinstance(model, AbstractLinearForceModel)
+    systems = [model_system(case.structure, model)] + ([] if linear else [model_system(case.structure, model,
+                                                                                        "equilibrium")])
+    assert isinstance(systems[0], fl.LinearModelSystem if linear else fl.QuasiSteadySystem)
+    for system in systems:
+        eig = np.linalg.eigvals(np.asarray(system.state_matrix(10.0)))
+        assert np.all(np.isfinite(eig))
+
+
+def test_flutter_cli_tangent_at_the_equilibrium_is_the_library_tangent_system(capsys):
+    # the CLI's --tangent equilibrium is TangentSystem (same program, same number)
+    case = load_case("diana2010-section")
+    ref = float(fl.flutter_speed(fl.TangentSystem(case.structure, case.force_model()), 150.0).U_cr)
+    assert main(["flutter", "diana2010-section", "--tangent", "equilibrium", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["model"] == "DIANA" and out["U_cr"] == pytest.approx(ref, rel=1e-9)
 
 
 def test_tangent_system_of_a_linear_model_is_its_own_realisation(all_data_dir):

@@ -228,25 +228,18 @@ def test_from_fit_inputs_are_the_fitted_gaussian(demo_fit, capsys):
 
 @pytest.mark.slow  # a state-space FORM of the DIANA linearisation: ≈ 35 s CPU
 def test_reliability_from_fit_runs_form_on_the_fitted_model(demo_fit, capsys):
-    """FORM with the fitted Gaussian and a Normal(23.5, 0.5) m/s wind: the fitted stds are tiny, so the
-    wind carries the importance and β = (U_cr − 23.5)/0.5 at the design point, whose U_wind is the fitted
-    model's U_cr — its flutter speed through the tangent at the static equilibrium (``TangentSystem``),
-    computed here by the library on the same system (≈ 24.8 m/s, ``jaxaero flutter diana2010-section``)."""
-    from jaxaero import flutter as fl
-    from jaxaero.cli.flutter import model_system
-
+    """FORM with the fitted Gaussian and a Normal(6.5, 0.3) m/s wind: the fitted stds are tiny, so the
+    wind carries the importance and β = (U_cr − 6.5)/0.3 at the design point, whose U_wind is the fitted
+    model's U_cr (the generating model's is 7.2085 m/s, ``jaxaero flutter diana2010-section``)."""
     _, _, out = demo_fit
-    path = out / "fitted" / "diana2010-section-fit.toml"
-    code = main(["reliability", str(path), "--from-fit", "--wind",
-                 "normal:23.5,0.5", "--samples", "0", "--is-samples", "0", "--no-sorm", "--u-max", "40",
+    code = main(["reliability", str(out / "fitted" / "diana2010-section-fit.toml"), "--from-fit", "--wind",
+                 "normal:6.5,0.3", "--samples", "0", "--is-samples", "0", "--no-sorm", "--u-max", "20",
                  "--n-sweep", "20", "--json"])
     res = json.loads(capsys.readouterr().out)
     assert code == 0 and res["form"]["converged"]
     u_star = res["form"]["design_point"]["U_wind"]
-    fitted = load_case(path)
-    U_cr = float(fl.flutter_speed(model_system(fitted.structure, fitted.force_model()), 40.0, n_sweep=20).U_cr)
-    assert abs(u_star - U_cr) < 0.01
-    assert abs(res["form"]["beta"] - (u_star - 23.5) / 0.5) < 1e-3
+    assert abs(u_star - 7.2085) < 0.01
+    assert abs(res["form"]["beta"] - (u_star - 6.5) / 0.3) < 1e-3
     assert res["form"]["importance"]["U_wind"] > 0.99
 
 

@@ -7,8 +7,8 @@ Flutter speed of a case (default: the embedded IABSE 1.1a flat plate).  Methods:
 * ``state-space``: eigen analysis of a force model of the case (``--model``, default the case's; any
   registered name, per-speed models are not allowed): a linear model
   (:class:`jaxaero.forces.base.AbstractLinearForceModel`, e.g. LU with its RFA lag states) through its
-  realisation, a nonlinear one through its tangent at the static equilibrium of each speed (sections) or
-  about the undeflected deck (span models);
+  realisation, a nonlinear one through its tangent about the undeflected deck or, with ``--tangent
+  equilibrium``, at the static equilibrium of each speed (sections);
 * ``rfa``: state space with a rational (Roger) approximation — available for flat-plate cases
   (R.T. Jones' two-lag approximation of Theodorsen);
 * ``mbm`` / ``cmbm``: mode-by-mode / complex mode-by-mode (K17 §2.4) on the flutter derivatives;
@@ -93,6 +93,9 @@ def add_subparser(subparsers) -> argparse.ArgumentParser:
                    help="also report the in-wind modes (frequency, damping ratio, mode shape of every mode, in "
                    "case order and by the case's mode names) at these speeds, m/s (pk, state-space, rfa)")
     p.add_argument("--plot", metavar="FILE", default=None, help="write V-f and V-zeta diagrams to FILE")
+    p.add_argument("--tangent", choices=("undeflected", "equilibrium"), default="undeflected",
+                   help="state space of a nonlinear model: its tangent about the undeflected deck (default) or at "
+                        "the static equilibrium of each speed (sections)")
     p.set_defaults(func=run)
     return p
 
@@ -103,19 +106,20 @@ METHOD_AERODYNAMICS = {"pk": "flutter derivatives (p-k)", "mbm": "MBM (p-k mode 
                        "selberg": "Selberg's formula"}
 
 
-def model_system(structure, model):
+def model_system(structure, model, tangent: str = "undeflected"):
     """The flutter system of ``structure`` with the force ``model``: a linear model's own state-space
-    realisation (lag states included) when it has one; a nonlinear model through its tangent at the static
-    equilibrium of every speed on a section (:class:`jaxaero.flutter.TangentSystem`), or about the
-    undeflected deck on a span model (:class:`jaxaero.flutter.QuasiSteadySystem`)."""
+    realisation (lag states included) when it has one; a nonlinear model through its tangent about the
+    undeflected deck (:class:`jaxaero.flutter.QuasiSteadySystem`, ``tangent="undeflected"``, the default) or
+    at the static equilibrium of every speed (:class:`jaxaero.flutter.TangentSystem`,
+    ``tangent="equilibrium"``, sections)."""
     if isinstance(model, AbstractLinearForceModel):
         return fl.LinearModelSystem(structure, model)
-    if structure.n_nodes == 1:
+    if tangent == "equilibrium":
         return fl.TangentSystem(structure, model)
     return fl.QuasiSteadySystem(structure, model)
 
 
-def _system(case, method, model_name=None):
+def _system(case, method, model_name=None, tangent="undeflected"):
     if method in ("pk", "mbm", "cmbm"):
         if case.flutter_derivatives is None:
             raise ValueError(f"case {case.name!r} has no flutter derivatives: use --method state-space")
@@ -125,7 +129,7 @@ def _system(case, method, model_name=None):
         if registry.get(name).per_speed:
             raise ValueError(f"--model {name}: built for one mean speed; state-space flutter needs a model "
                              "valid at every speed (e.g. LQS, LU)")
-        return model_system(case.structure, case.force_model(name))
+        return model_system(case.structure, case.force_model(name), tangent)
     if method == "rfa":
         if not isinstance(case.flutter_derivatives, FlatPlateDerivatives):
             raise ValueError("--method rfa needs a flat-plate case (R.T. Jones approximation of Theodorsen)")
@@ -313,7 +317,7 @@ def run(args) -> int:
             out.update(U_cr=U, f_cr=None, K_cr=None, status="estimate", U_divergence=None, mode=None)
             system = None
         else:
-            system = _system(case, method, args.model)
+            system = _system(case, method, args.model, args.tangent)
             if method in ("mbm", "cmbm"):
                 fn = fl.mbm_flutter if method == "mbm" else fl.cmbm_flutter
                 U, b, sw = fn(system, args.u_max)
