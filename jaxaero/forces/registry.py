@@ -295,9 +295,7 @@ class ModelSpec:
     """A catalogue model: ``name``, ``build(ctx) -> model``, a one-line ``summary``, ``needs`` (a subset
     of :data:`NEEDS`), ``per_speed`` (built for one mean speed), ``options`` (:class:`Option` s, the
     ``[model]`` keys it reads), ``build_on_load`` (cheap enough for a case loader to build it once to
-    validate the file; False when building fits something), ``reference`` (seed and equation) and
-    ``linear`` (whether it is an :class:`~jaxaero.forces.base.AbstractLinearForceModel`; None: depends
-    on the options)."""
+    validate the file; False when building fits something) and ``reference`` (seed and equation)."""
 
     name: str
     build: Callable[[ModelContext], AbstractForceModel]
